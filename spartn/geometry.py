@@ -173,9 +173,7 @@ def solve_scale_and_frame(T_world_cam: np.ndarray, H_nerf_cam: np.ndarray) -> tu
     T_world_cam = np.asarray(T_world_cam, dtype=np.float64)
     H_nerf_cam = np.asarray(H_nerf_cam, dtype=np.float64)
     if T_world_cam.shape != H_nerf_cam.shape or T_world_cam.ndim != 3 or T_world_cam.shape[0] < 2:
-        raise ValueError(
-            f"need matching (K>=2, 4, 4) pose stacks, got {T_world_cam.shape} and {H_nerf_cam.shape}"
-        )
+        raise ValueError(f"need matching (K>=2, 4, 4) pose stacks, got {T_world_cam.shape} and {H_nerf_cam.shape}")
     # Relative transforms between every ordered pair (j, k): (K, K, 4, 4).
     rel_world = invert(T_world_cam)[:, None] @ T_world_cam[None, :]
     rel_nerf = invert(H_nerf_cam)[:, None] @ H_nerf_cam[None, :]

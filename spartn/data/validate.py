@@ -60,7 +60,9 @@ def _validate_demo(path, name: str, g: h5py.Group, mask_shape) -> dict:
     actions = _check_array(path, name, "actions", _dataset(path, g, "actions", name, "actions"), (n, 7), "f")
     if np.abs(actions).max() > 1.0 + ACTION_TOLERANCE:
         bad = int(np.argmax(np.abs(actions).max(axis=1)))
-        raise DatasetError(path, name, "actions", f"outside [-1, 1] at step {bad} (max |a|={np.abs(actions).max():.3g})")
+        raise DatasetError(
+            path, name, "actions", f"outside [-1, 1] at step {bad} (max |a|={np.abs(actions).max():.3g})"
+        )
     for key in ("rewards", "dones"):
         _check_array(path, name, key, _dataset(path, g, key, name, key), (n,), "fiub")
     if "obs" not in g:
@@ -71,16 +73,29 @@ def _validate_demo(path, name: str, g: h5py.Group, mask_shape) -> dict:
     if img.dtype != np.uint8:
         raise DatasetError(path, name, f"obs/{IMAGE_KEY}", f"dtype {img.dtype} (expected uint8)")
     if img.shape != (n, H, W, 3):
-        raise DatasetError(path, name, f"obs/{IMAGE_KEY}", f"shape {img.shape}, expected ({n}, {H}, {W}, 3) from camera_info")
+        raise DatasetError(
+            path, name, f"obs/{IMAGE_KEY}", f"shape {img.shape}, expected ({n}, {H}, {W}, 3) from camera_info"
+        )
     if tuple(mask_shape) != (H, W):
         raise DatasetError(path, name, GRIPPER_MASK_PATH, f"shape {tuple(mask_shape)} differs from images ({H}, {W})")
-    _check_array(path, name, f"obs/{EEF_POS_KEY}", _dataset(path, obs, EEF_POS_KEY, name, f"obs/{EEF_POS_KEY}"), (n, 3), "f")
-    quat = _check_array(path, name, f"obs/{EEF_QUAT_KEY}", _dataset(path, obs, EEF_QUAT_KEY, name, f"obs/{EEF_QUAT_KEY}"), (n, 4), "f")
+    _check_array(
+        path, name, f"obs/{EEF_POS_KEY}", _dataset(path, obs, EEF_POS_KEY, name, f"obs/{EEF_POS_KEY}"), (n, 3), "f"
+    )
+    quat = _check_array(
+        path, name, f"obs/{EEF_QUAT_KEY}", _dataset(path, obs, EEF_QUAT_KEY, name, f"obs/{EEF_QUAT_KEY}"), (n, 4), "f"
+    )
     norms = np.linalg.norm(quat, axis=1)
     if np.any(np.abs(norms - 1.0) > QUAT_TOLERANCE):
         bad = int(np.argmax(np.abs(norms - 1.0)))
         raise DatasetError(path, name, f"obs/{EEF_QUAT_KEY}", f"not unit norm at step {bad} (|q|={norms[bad]:.4f})")
-    _check_array(path, name, f"obs/{GRIPPER_QPOS_KEY}", _dataset(path, obs, GRIPPER_QPOS_KEY, name, f"obs/{GRIPPER_QPOS_KEY}"), (n, 2), "f")
+    _check_array(
+        path,
+        name,
+        f"obs/{GRIPPER_QPOS_KEY}",
+        _dataset(path, obs, GRIPPER_QPOS_KEY, name, f"obs/{GRIPPER_QPOS_KEY}"),
+        (n, 2),
+        "f",
+    )
     if DEPTH_KEY in obs:
         _check_array(path, name, f"obs/{DEPTH_KEY}", obs[DEPTH_KEY], (n, H, W), "f", finite=False)
     if "source_step" in g or "perturbation" in g:
@@ -134,7 +149,9 @@ def _validate_file(path: Path, f: h5py.File) -> dict:
         raise DatasetError(path, None, "data/attrs/action_scale", "missing")
     scale = np.asarray(data.attrs["action_scale"])
     if scale.shape != (7,) or scale.dtype.kind not in "fi" or not np.all(scale > 0):
-        raise DatasetError(path, None, "data/attrs/action_scale", f"must be 7 positive numbers, got shape {scale.shape}")
+        raise DatasetError(
+            path, None, "data/attrs/action_scale", f"must be 7 positive numbers, got shape {scale.shape}"
+        )
     try:
         json.loads(data.attrs.get("env_args", "{}"))
     except (json.JSONDecodeError, TypeError) as err:
@@ -143,7 +160,9 @@ def _validate_file(path: Path, f: h5py.File) -> dict:
         raise DatasetError(path, None, GRIPPER_MASK_PATH, "missing")
     mask = f[GRIPPER_MASK_PATH]
     if mask.ndim != 2 or mask.dtype.kind not in "bu":
-        raise DatasetError(path, None, GRIPPER_MASK_PATH, f"must be an (H, W) bool array, got {mask.shape} {mask.dtype}")
+        raise DatasetError(
+            path, None, GRIPPER_MASK_PATH, f"must be an (H, W) bool array, got {mask.shape} {mask.dtype}"
+        )
     names = list(data.keys())
     bad_names = [n for n in names if not n.startswith("demo_") or not n[5:].isdigit()]
     if bad_names:

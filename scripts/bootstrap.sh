@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# Create .venv/ at the repo root if missing and install spartn (+ test extras) into it.
+# Idempotent and fast when nothing changed: the install is keyed on a hash of pyproject.toml.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+python="${PYTHON:-python3}"
+if [ ! -x .venv/bin/python ]; then
+  echo "[spartn] creating .venv with $($python --version)" >&2
+  "$python" -m venv .venv
+fi
+stamp=.venv/.spartn-install-stamp
+want="$(sha256sum pyproject.toml | cut -d' ' -f1)"
+if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ] || ! .venv/bin/python -c "import spartn" 2>/dev/null; then
+  echo "[spartn] installing the package and its dependencies into .venv (first time: a few minutes)" >&2
+  .venv/bin/python -m pip install -q --upgrade pip setuptools wheel
+  .venv/bin/python -m pip install -q -e ".[test]"
+  echo "$want" > "$stamp"
+fi
