@@ -60,8 +60,10 @@ def validate(file: Annotated[Path, typer.Argument(help="A DESIGN §3 dataset (or
 
     summary = validate_file(file)
     kind = "augmented set" if summary["augmented"] else "dataset"
-    typer.echo(f"ok: {file}: {kind}, {summary['demos']} demos, {summary['steps']} steps, "
-               f"{summary['height']}x{summary['width']} images")
+    typer.echo(
+        f"ok: {file}: {kind}, {summary['demos']} demos, {summary['steps']} steps, "
+        f"{summary['height']}x{summary['width']} images"
+    )
 
 
 @app.command()
@@ -101,7 +103,9 @@ def info(
 def export_transforms(
     file: Annotated[Path, typer.Argument(help="A DESIGN §3 dataset.")],
     demo: Annotated[int, typer.Option(help="Demo index.")] = 0,
-    out: Annotated[Path, typer.Option(help="Output folder (transforms.json + images/ + mask.png).")] = Path("transforms"),
+    out: Annotated[Path, typer.Option(help="Output folder (transforms.json + images/ + mask.png).")] = Path(
+        "transforms"
+    ),
 ):
     """Export one demo as a nerfstudio/instant-ngp transforms.json folder (OpenGL c2w)."""
     from spartn.data.transforms_json import export_demo
