@@ -15,5 +15,7 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ] || ! .venv/bin/python -
   echo "[spartn] installing the package and its dependencies into .venv (first time: a few minutes)" >&2
   .venv/bin/python -m pip install -q --upgrade pip setuptools wheel
   .venv/bin/python -m pip install -q -e ".[test]"
+  # robomimic's loader is used by the tests to prove our files are robomimic datasets (no-deps: see pyproject).
+  .venv/bin/python -m pip install -q --no-deps "robomimic==0.3.0"
   echo "$want" > "$stamp"
 fi

@@ -1,0 +1,130 @@
+"""Algorithm 1, lines 10–20: perturb each step's pose, label the corrective action, render, splice the gripper.
+
+For every step k of the augmentation window and i = 1..N_aug (all i at once, vectorised):
+
+    ε        ~ NoiseDist(SE(3))                          (Eq. 7; for HA see below)
+    T_world_eetilde = T_world_ee_k @ ε                   (line 13)
+    ã_k      = ε⁻¹ @ a_k, gripper copied                 (line 14, Eq. 6)
+    T_world_camtilde = T_world_eetilde @ T_ee_cam        (line 15)
+    Ĩ_k      = render(state, T_world_camtilde)           (lines 16–17, the synthesizer)
+    Ĩ_k      = ¬M ⊙ Ĩ_k + M ⊙ I_k                        (line 19, §3.3 splice)
+
+then the label is encoded to the normalised 7-D action and clipped to [−1, 1] (clips are counted).
+
+HA (rotation-only synthesizers) needs "3D rotations, but not translations, of the camera" (paper §4.2): a
+rotation of the *end-effector* would swing the offset camera through space (|t_ee_cam|·α ≈ 2 cm) and the
+homography would be wrong, so HA's ε is a rotation about the camera centre, ``ε = T_ee_cam R T_cam_ee``, with R's
+Euler angles ~ U(−α, α). Labels are computed from that ε exactly as for SPARTN.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from spartn.data import CameraInfo, Demo
+from spartn.geometry import (
+    clip_action,
+    corrective_action,
+    decode_action,
+    encode_action,
+    invert,
+    perturb,
+    pose_to_vector,
+    sample_noise,
+)
+
+#: The paper's simulation window ("timesteps 5–13", following GA-DDPG's DART setting), inclusive.
+BENCHMARK_WINDOW = (5, 13)
+
+
+@dataclass
+class AugmentParams:
+    """Everything that decides an augmented set (stored in its ``/data`` attrs)."""
+
+    synthesizer: str = "nerf"
+    n_aug: int = 100
+    alpha: float = 0.2
+    beta: float = 0.003
+    #: Inclusive step window ``(first, last)``; None = every step before the gripper first closes.
+    steps: tuple[int, int] | None = BENCHMARK_WINDOW
+    seed: int = 0
+
+    def to_attrs(self) -> dict:
+        d = asdict(self)
+        d["steps"] = list(self.steps) if self.steps is not None else "static"
+        return d
+
+
+def augmentation_steps(demo: Demo, steps: tuple[int, int] | None) -> np.ndarray:
+    """Steps to augment: the static window (before the gripper first closes, §3.3) ∩ the requested range."""
+    static = demo.static_window()
+    if steps is None:
+        return static
+    first, last = steps
+    return static[(static >= first) & (static <= last)]
+
+
+def demo_rng(seed: int, demo_name: str) -> np.random.Generator:
+    """Per-demo generator: the same (seed, demo) gives the same ε whatever order workers run in."""
+    return np.random.default_rng([seed, int(demo_name.rsplit("_", 1)[1])])
+
+
+def augment_demo(
+    demo: Demo,
+    camera: CameraInfo,
+    gripper_mask: np.ndarray,
+    synth,
+    state,
+    params: AugmentParams,
+    action_scale: np.ndarray,
+) -> tuple[Demo, dict]:
+    """Make the augmented samples of one demo (Alg. 1 lines 10–20).
+
+    Returns:
+        (augmented Demo with ``extras = {source_step (M,), perturbation (M, 6)}``, stats with ``samples``,
+        ``clipped`` (count of labels that needed clipping)).
+    """
+    rng = demo_rng(params.seed, demo.name)
+    steps = augmentation_steps(demo, params.steps)
+    mask = np.asarray(gripper_mask, dtype=bool)[None, :, :, None]
+    images, poses, actions, src, pert, qpos = [], [], [], [], [], []
+    clipped = 0
+    for k in steps:
+        if synth.rotation_only:
+            eps = camera.T_ee_cam @ sample_noise(rng, params.n_aug, params.alpha, 0.0) @ invert(camera.T_ee_cam)
+        else:
+            eps = sample_noise(rng, params.n_aug, params.alpha, params.beta)
+        T_world_eetilde = perturb(demo.T_world_ee[k], eps)
+        T_ee_eedes, gripper = decode_action(demo.actions[k], action_scale)
+        label = encode_action(corrective_action(eps, T_ee_eedes), np.full(params.n_aug, gripper), action_scale)
+        label, was_clipped = clip_action(label)
+        clipped += int(was_clipped.sum())
+        rendered = synth.render(state, T_world_eetilde @ camera.T_ee_cam)
+        images.append(np.where(mask, demo.images[k][None], rendered).astype(np.uint8))
+        poses.append(T_world_eetilde)
+        actions.append(label)
+        src.append(np.full(params.n_aug, k, dtype=np.int64))
+        pert.append(pose_to_vector(eps))
+        if demo.gripper_qpos is not None:
+            qpos.append(np.repeat(demo.gripper_qpos[k][None], params.n_aug, axis=0))
+    h, w = camera.height, camera.width
+    m = len(steps) * params.n_aug
+    out = Demo(
+        name=demo.name,
+        images=np.concatenate(images) if images else np.zeros((0, h, w, 3), np.uint8),
+        T_world_ee=np.concatenate(poses) if poses else np.zeros((0, 4, 4)),
+        actions=np.concatenate(actions) if actions else np.zeros((0, 7)),
+        gripper_qpos=np.concatenate(qpos) if qpos else None,
+        rewards=np.zeros(m),
+        dones=np.zeros(m, dtype=bool),
+        object=demo.object,
+        success=demo.success,
+        extras={
+            "source_step": np.concatenate(src) if src else np.zeros(0, np.int64),
+            "perturbation": np.concatenate(pert) if pert else np.zeros((0, 6)),
+        },
+        attrs={k: v for k, v in demo.attrs.items() if k == "scene"},
+    )
+    return out, {"samples": m, "clipped": clipped}

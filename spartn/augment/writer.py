@@ -1,0 +1,96 @@
+"""Writing the augmented set (DESIGN §3): one shard per source demo, then one atomic merge.
+
+Each demo's samples go to ``<out>.parts/demo_<i>.hdf5`` (atomic, tagged with a hash of the parameters), so a
+killed run resumes by skipping finished shards; the final file is assembled by copying the shards' groups
+into a temp file that is renamed over ``<out>``. The input dataset is only ever opened read-only.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from spartn.data import DatasetMeta, DatasetWriter, Demo
+from spartn.data.schema import GRIPPER_MASK_PATH, SPARTN_VERSION, demo_index
+
+
+def params_hash(source: Path, attrs: dict) -> str:
+    """Identity of a shard: the source file (path, size, mtime) and every augmentation parameter."""
+    st = Path(source).stat()
+    key = json.dumps(
+        {"source": str(Path(source).resolve()), "size": st.st_size, "mtime": st.st_mtime_ns, **attrs},
+        sort_keys=True,
+        default=str,
+    )
+    return hashlib.sha256(key.encode()).hexdigest()[:16]
+
+
+def shard_dir(out: Path) -> Path:
+    return Path(out).with_name(Path(out).name + ".parts")
+
+
+def shard_path(out: Path, demo_name: str) -> Path:
+    return shard_dir(out) / f"{demo_name}.hdf5"
+
+
+def shard_is_done(path: Path, digest: str) -> bool:
+    if not path.exists():
+        return False
+    try:
+        with h5py.File(path, "r") as f:
+            return f["data"].attrs.get("spartn_params_hash") == digest
+    except OSError:
+        return False
+
+
+def write_shard(path: Path, demo: Demo, meta: DatasetMeta, digest: str, stats: dict) -> None:
+    shard_meta = DatasetMeta(
+        camera=meta.camera,
+        gripper_mask=meta.gripper_mask,
+        action_scale=meta.action_scale,
+        env_args=meta.env_args,
+        attrs={"spartn_params_hash": digest, "shard_stats": json.dumps(stats)},
+    )
+    with DatasetWriter(path, shard_meta, valid_fraction=0.0) as w:
+        if len(demo):
+            w.write_demo(demo)
+
+
+def read_shard_stats(path: Path) -> dict:
+    with h5py.File(path, "r") as f:
+        return json.loads(f["data"].attrs["shard_stats"])
+
+
+def merge_shards(out: Path, shards: list[Path], meta: DatasetMeta, attrs: dict, valid: list[str]) -> Path:
+    """Copy every shard's ``data/demo_<i>`` into a new file at ``out`` (atomic) with the set's attributes."""
+    out = Path(out)
+    tmp = out.with_name(f"{out.name}.tmp-{os.getpid()}")
+    try:
+        with h5py.File(tmp, "w") as f:
+            data = f.create_group("data")
+            total = 0
+            for shard in shards:
+                with h5py.File(shard, "r") as s:
+                    for name in s["data"]:
+                        s.copy(s["data"][name], data, name=name)
+                        total += int(s["data"][name].attrs["num_samples"])
+            names = sorted(data.keys(), key=demo_index)
+            data.attrs["total"] = total
+            data.attrs["env_args"] = json.dumps(meta.env_args)
+            data.attrs["action_scale"] = np.asarray(meta.action_scale, dtype=np.float64)
+            data.attrs["spartn_version"] = SPARTN_VERSION
+            for k, v in attrs.items():
+                data.attrs[k] = json.dumps(v) if isinstance(v, dict | list) else v
+            valid_here = [n for n in names if n in set(valid)]
+            f.create_dataset("mask/train", data=np.array([n for n in names if n not in set(valid)], dtype="S"))
+            f.create_dataset("mask/valid", data=np.array(valid_here, dtype="S"))
+            f.create_dataset(GRIPPER_MASK_PATH, data=np.asarray(meta.gripper_mask, dtype=bool))
+        os.replace(tmp, out)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return out

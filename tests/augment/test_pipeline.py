@@ -1,0 +1,124 @@
+"""Alg. 1 lines 10–20 with the homography synthesizer on synthetic demos (no simulator, no NeRF needed)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from spartn.augment import AugmentParams, HomographySynthesizer, augment_demo, augmentation_steps
+from spartn.augment.synthesizers import homography_warp
+from spartn.data import load_demos
+from spartn.geometry import decode_action, invert, make_pose, pose_from_vector
+
+
+class ConstantSynth:
+    """Renders a constant colour: makes the splice visible."""
+
+    name, rotation_only = "constant", False
+
+    def fit(self, demo, camera, mask):
+        return (camera.height, camera.width)
+
+    def render(self, state, T_world_cam):
+        return np.full((len(T_world_cam), *state, 3), 7, np.uint8)
+
+
+def _augment(small_dataset, synth, **kw):
+    path, _, meta = small_dataset
+    demo = load_demos(path, ["demo_1"])[0][0]
+    params = AugmentParams(synthesizer=synth.name, n_aug=kw.pop("n_aug", 9), steps=kw.pop("steps", None), **kw)
+    out, stats = augment_demo(
+        demo,
+        meta.camera,
+        meta.gripper_mask,
+        synth,
+        synth.fit(demo, meta.camera, meta.gripper_mask),
+        params,
+        meta.action_scale,
+    )
+    return demo, meta, out, stats, params
+
+
+def test_window_is_static_part_and_range(small_dataset):
+    path, _, _ = small_dataset
+    demo = load_demos(path, ["demo_1"])[0][0]  # 7 steps, gripper closes at step 5
+    np.testing.assert_array_equal(augmentation_steps(demo, None), np.arange(5))
+    np.testing.assert_array_equal(augmentation_steps(demo, (2, 13)), [2, 3, 4])
+
+
+def test_labels_reach_the_expert_target(small_dataset):
+    """T_world_eetilde @ decode(ã) == T_world_ee[k] @ decode(a_k) for every unclipped sample; gripper copied."""
+    demo, meta, out, stats, params = _augment(small_dataset, ConstantSynth(), alpha=0.2, beta=0.003)
+    assert len(out) == 5 * params.n_aug == stats["samples"]
+    k = out.extras["source_step"]
+    T_label, g_label = decode_action(out.actions, meta.action_scale)
+    T_orig, g_orig = decode_action(demo.actions[k], meta.action_scale)
+    unclipped = np.all(np.abs(out.actions[:, :6]) < 1.0 - 1e-9, axis=1)
+    assert unclipped.mean() > 0.5
+    # float32 storage of the source demo's poses and actions bounds the agreement, not the maths.
+    np.testing.assert_allclose(
+        (out.T_world_ee @ T_label)[unclipped], (demo.T_world_ee[k] @ T_orig)[unclipped], atol=1e-9
+    )
+    np.testing.assert_array_equal(g_label, g_orig)
+    # The stored perturbation is ε: T_world_eetilde = T_world_ee @ ε.
+    np.testing.assert_allclose(
+        out.T_world_ee, demo.T_world_ee[k] @ pose_from_vector(out.extras["perturbation"]), atol=1e-12
+    )
+    assert np.all(np.abs(out.extras["perturbation"][:, :3]) <= 0.003)
+    assert np.all(np.abs(out.extras["perturbation"][:, 3:]) <= 0.2 + 1e-9)
+
+
+def test_gripper_is_spliced_back(small_dataset):
+    demo, meta, out, _, _ = _augment(small_dataset, ConstantSynth())
+    k = out.extras["source_step"]
+    m = meta.gripper_mask
+    np.testing.assert_array_equal(out.images[:, m], demo.images[k][:, m])
+    assert np.all(out.images[:, ~m] == 7)
+
+
+def test_same_seed_same_samples(small_dataset):
+    *_, a, _, _ = _augment(small_dataset, ConstantSynth(), seed=4)
+    *_, b, _, _ = _augment(small_dataset, ConstantSynth(), seed=4)
+    *_, c, _, _ = _augment(small_dataset, ConstantSynth(), seed=5)
+    np.testing.assert_array_equal(a.actions, b.actions)
+    assert not np.array_equal(a.actions, c.actions)
+
+
+def test_homography_rotates_the_camera_about_its_centre(small_dataset):
+    demo, meta, out, _, _ = _augment(small_dataset, HomographySynthesizer(), alpha=0.1, beta=0.003)
+    k = out.extras["source_step"]
+    cam_tilde = out.T_world_ee @ meta.camera.T_ee_cam
+    cam = demo.T_world_ee[k] @ meta.camera.T_ee_cam
+    np.testing.assert_allclose(cam_tilde[:, :3, 3], cam[:, :3, 3], atol=1e-12)  # same optical centre
+    angles = Rotation.from_matrix((invert(cam) @ cam_tilde)[:, :3, :3]).as_euler("xyz")
+    assert np.all(np.abs(angles) <= 0.1 + 1e-9) and np.abs(angles).max() > 0.05
+
+
+def test_homography_identity_and_refuses_translation(small_dataset):
+    path, _, meta = small_dataset
+    demo = load_demos(path, ["demo_0"])[0][0]
+    synth = HomographySynthesizer()
+    state = synth.fit(demo, meta.camera, meta.gripper_mask)
+    T = demo.T_world_cam(meta.camera)
+    np.testing.assert_array_equal(synth.render(state, T[2:3])[0], demo.images[2])
+    shifted = T[2] @ make_pose(np.eye(3), [0.01, 0, 0])
+    with pytest.raises(ValueError, match="pure rotations"):
+        synth.render(state, shifted[None])
+
+
+def test_homography_matches_pinhole_projection():
+    """A point seen at pixel x in the source appears at K R⁻¹ K⁻¹ x in a camera rotated by R (about its centre)."""
+    h = w = 64
+    K = np.array([[32.0, 0, 32], [0, 32, 32], [0, 0, 1]])
+    img = np.zeros((h, w, 3), np.uint8)
+    img[30:34, 40:44] = 255  # a bright square centred at pixel-centre coordinate (42, 32)
+    R = Rotation.from_euler("xyz", [0.05, -0.1, 0.08]).as_matrix()
+    out = homography_warp(img, K, R)
+    x_src = np.array([42.0, 32.0, 1.0])
+    x_dst = K @ R.T @ np.linalg.inv(K) @ x_src
+    x_dst = x_dst[:2] / x_dst[2]
+    ys, xs = np.nonzero(out[..., 0] > 128)
+    centre = np.array([xs.mean() + 0.5, ys.mean() + 0.5])
+    np.testing.assert_allclose(centre, x_dst, atol=0.75)
+    np.testing.assert_allclose(invert(make_pose(R, np.zeros(3)))[:3, :3], R.T)
