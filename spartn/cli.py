@@ -124,6 +124,77 @@ def export_transforms(
 
 # --------------------------------------------------------------------------------- augment (issue 5)
 # --- augment commands ---
+@app.command()
+def augment(
+    data: Annotated[Path, typer.Argument(help="Source demonstrations (DESIGN §3; never modified).")],
+    out: Annotated[Path, typer.Option(help="Augmented HDF5 to write.")] = Path("aug.hdf5"),
+    synth: Annotated[str, typer.Option(help="Synthesizer: nerf | homography | oracle.")] = "nerf",
+    n_aug: Annotated[int, typer.Option(help="Augmented samples per step (N_aug).")] = 100,
+    alpha: Annotated[float, typer.Option(help="Rotation bound α, radians (sim 0.2, real 0.05).")] = 0.2,
+    beta: Annotated[float, typer.Option(help="Translation bound β, metres (sim 0.003, real 0.0004).")] = 0.003,
+    steps: Annotated[str, typer.Option(help="Inclusive window A-B, or 'static' (before the gripper closes).")] = "5-13",
+    demos: Annotated[str | None, typer.Option(help="Demo indices, e.g. 0-9 (default all).")] = None,
+    nerfs: Annotated[Path | None, typer.Option(help="Fitted fields (fit-nerf --out); fit if missing.")] = None,
+    poses: Annotated[str, typer.Option(help="Camera poses for the NeRF: calibration | colmap.")] = "calibration",
+    fallback: Annotated[str | None, typer.Option(help="With --poses colmap: 'calibration' on COLMAP failure.")] = None,
+    seed: Annotated[int, typer.Option(help="Seed of NoiseDist.")] = 0,
+    workers: Annotated[int, typer.Option(help="Local worker processes.")] = 1,
+    ray: Annotated[str | None, typer.Option(help="'local' or a Ray address: one task per demo.")] = None,
+    quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
+):
+    """Algorithm 1: perturb, label, render, splice and write N_aug samples per step of each demo's window."""
+    from spartn.augment import AugmentParams
+    from spartn.augment import augment as run_augment
+
+    if synth not in ("nerf", "homography", "oracle"):
+        raise SpartnInputError(f"--synth {synth!r}: choose nerf, homography or oracle")
+    if poses not in ("calibration", "colmap"):
+        raise SpartnInputError(f"--poses {poses!r}: choose calibration or colmap")
+    if n_aug < 1 or alpha < 0 or beta < 0:
+        raise SpartnInputError("--n-aug must be ≥ 1 and --alpha/--beta ≥ 0")
+    window = None
+    if steps != "static":
+        rng_steps = parse_range(steps)
+        window = (min(rng_steps), max(rng_steps))
+    params = AugmentParams(synthesizer=synth, n_aug=n_aug, alpha=alpha, beta=beta, steps=window, seed=seed)
+    kwargs = {"nerf_dir": nerfs, "poses": poses, "fallback": fallback}
+    s = run_augment(data, out, params, demos=parse_range(demos), synth_kwargs=kwargs, workers=workers,
+                    ray_address=ray, quiet=quiet)
+    fps = f"{s['frames_per_second']:.0f}" if s["frames_per_second"] else "n/a"
+    typer.echo(f"wrote {s['out']}: {s['samples']} samples from {s['demos']} demos ({s['skipped']} resumed), "
+               f"{100 * s['clipped_fraction']:.2f}% of actions clipped, {fps} frames/s")
+
+
+@app.command("show-aug")
+def show_aug(
+    aug: Annotated[Path, typer.Argument(help="An augmented set written by `spartn augment`.")],
+    source: Annotated[Path, typer.Option(help="Its source demonstrations.")] = ...,
+    demo: Annotated[int, typer.Option(help="Demo index.")] = 0,
+    out: Annotated[Path, typer.Option(help="PNG to write.")] = Path("aug_grid.png"),
+    samples: Annotated[int, typer.Option(help="Augmented samples per row.")] = 4,
+    oracle: Annotated[bool, typer.Option(help="Add the simulator's render at the same poses (sim demos).")] = True,
+):
+    """Grid of original view, perturbed renders (with the corrective translation arrow) and oracle renders."""
+    from spartn.augment.figures import show_augmented
+
+    typer.echo(f"wrote {show_augmented(aug, source, demo, out, samples=samples, oracle=oracle)}")
+
+
+@bench_app.command("augment")
+def bench_augment(
+    data: Annotated[Path | None, typer.Option(help="Benchmark demos (default: collect 2 with the simulator).")] = None,
+    demos: Annotated[int, typer.Option(help="Demos to augment.")] = 2,
+    n_aug: Annotated[int, typer.Option(help="N_aug.")] = 20,
+    synths: Annotated[str, typer.Option(help="Comma-separated synthesizers.")] = "homography,oracle,nerf",
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+):
+    """Frames per second of each synthesizer (render + splice + label; NeRF fitting timed separately)."""
+    from spartn.augment.bench import bench_augment as run_bench
+
+    result = run_bench(data=data, demos=demos, n_aug=n_aug, synths=synths.split(","))
+    typer.echo(json.dumps(result) if as_json else "\n".join(f"{k}: {v}" for k, v in result.items()))
+
+
 # --- end augment ---
 
 # ---------------------------------------------------------------------------------- policy (issue 6)

@@ -1,0 +1,58 @@
+"""``spartn bench augment``: augmented frames per second for each synthesizer on this machine.
+
+Timed region per demo: ``augment_demo`` (noise, labels, rendering, splicing, encoding) — the synthesizer's
+``fit`` (NeRF training, scene rebuild) is timed separately as ``fit_seconds``.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from spartn.augment.pipeline import AugmentParams, augment_demo
+from spartn.augment.synthesizers import make_synthesizer
+from spartn.data import load_demos
+
+
+def bench_augment(data=None, demos: int = 2, n_aug: int = 20, synths=("homography", "oracle", "nerf"), seed=0):
+    """Returns ``{"frames_per_second": {synth: fps}, "fit_seconds": {synth: s}, "image_size", "threads", ...}``."""
+    with tempfile.TemporaryDirectory() as tmp:
+        if data is None:
+            from spartn.sim.collect import collect
+
+            data = collect("train", episodes=demos, seed=seed, out=Path(tmp) / "demos.hdf5", quiet=True)
+        loaded, meta = load_demos(data)
+        loaded = loaded[:demos]
+        fps, fit_s = {}, {}
+        params = AugmentParams(n_aug=n_aug, seed=seed)
+        for name in synths:
+            synth = make_synthesizer(name)
+            frames, render_t, fit_t = 0, 0.0, 0.0
+            for demo in loaded:
+                t0 = time.perf_counter()
+                state = synth.fit(demo, meta.camera, meta.gripper_mask)
+                t1 = time.perf_counter()
+                out, _ = augment_demo(demo, meta.camera, meta.gripper_mask, synth, state, params, meta.action_scale)
+                render_t += time.perf_counter() - t1
+                fit_t += t1 - t0
+                frames += len(out)
+                if callable(getattr(state, "close", None)):
+                    state.close()
+            fps[name] = round(frames / render_t, 1) if render_t else None
+            fit_s[name] = round(fit_t / max(len(loaded), 1), 2)
+    return {
+        "frames_per_second": fps,
+        "fit_seconds_per_demo": fit_s,
+        "image_size": [int(meta.camera.height), int(meta.camera.width)],
+        "n_aug": n_aug,
+        "demos": len(loaded),
+        "threads": torch.get_num_threads(),
+        "cpus": os.cpu_count(),
+        "device": "cuda" if torch.cuda.is_available() else "cpu",
+        "numpy": np.__version__,
+    }
