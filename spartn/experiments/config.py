@@ -1,0 +1,55 @@
+"""Experiment profiles: plain TOML files (``profiles/*.toml``) a user can copy, edit and override.
+
+``load_profile("quick", ["train.steps=3000", "methods.run=['bc','spartn']"])`` returns the nested dict;
+an override's value is parsed as a TOML literal (so numbers, lists and booleans work), else kept as a string.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+PROFILE_DIR = Path(__file__).parent / "profiles"
+PROFILES = ("quick", "paper-lite", "paper")
+
+
+def profile_path(name: str) -> Path:
+    """A bundled profile's file, or ``name`` itself when it is a path to a TOML file."""
+    p = Path(name)
+    if p.suffix == ".toml" and p.exists():
+        return p
+    bundled = PROFILE_DIR / f"{name}.toml"
+    if not bundled.exists():
+        raise ValueError(f"unknown profile {name!r}: use one of {', '.join(PROFILES)} or a path to a .toml file")
+    return bundled
+
+
+def _parse_value(text: str):
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_override(config: dict, override: str) -> None:
+    """Apply ``section.key=value`` in place; unknown sections or keys are errors (typos must not pass)."""
+    if "=" not in override or "." not in override.split("=", 1)[0]:
+        raise ValueError(f"override {override!r}: expected section.key=value")
+    dotted, value = override.split("=", 1)
+    section, key = dotted.strip().split(".", 1)
+    if section not in config:
+        raise ValueError(f"override {override!r}: no section [{section}] (have {', '.join(config)})")
+    if key not in config[section]:
+        raise ValueError(f"override {override!r}: no key {key!r} in [{section}] (have {', '.join(config[section])})")
+    config[section][key] = _parse_value(value.strip())
+
+
+def load_profile(name: str, overrides: list[str] | None = None) -> dict:
+    """Read a profile and apply overrides. The result is what the runner saves as ``config.json``."""
+    path = profile_path(name)
+    with open(path, "rb") as f:
+        config = tomllib.load(f)
+    for o in overrides or []:
+        apply_override(config, o)
+    config.setdefault("experiment", {})["profile"] = name if path.parent == PROFILE_DIR else str(path)
+    return config

@@ -1,0 +1,145 @@
+"""The experiment's report: ``results.json``, ``results.md`` (the paper's Tables 1 and 2), plots and the
+per-stage time/cost table, all from what the runner left on disk (so a report can be re-made at any time)."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+SET_TITLES = {"heldout-ood": "held-out OOD (paper: YCB)", "heldout-id": "held-out ID (paper: ShapeNet)"}
+
+
+def aggregate(out: Path, methods, seeds, sets) -> dict:
+    """``{method: {set: {"mean", "se", "seeds"}}}`` from ``eval/<method>/seed_<s>/<set>/results.json``.
+
+    The standard error is over policy seeds (sample std / √n, 0 for one seed), as in the paper's tables.
+    """
+    table: dict = {}
+    for m in methods:
+        for set_name in sets:
+            rates = []
+            for seed in seeds:
+                p = out / "eval" / m.name / f"seed_{seed}" / set_name / "results.json"
+                if p.exists():
+                    rates.append(float(json.loads(p.read_text())["success_rate"]))
+            if not rates:
+                continue
+            se = float(np.std(rates, ddof=1) / np.sqrt(len(rates))) if len(rates) > 1 else 0.0
+            table.setdefault(m.name, {})[set_name] = {"mean": float(np.mean(rates)), "se": se, "seeds": rates}
+    return table
+
+
+def _fmt(cell: dict | None) -> str:
+    if not cell:
+        return "—"
+    return f"{100 * cell['mean']:.1f} ± {100 * cell['se']:.1f}"
+
+
+def markdown_tables(table: dict, methods, sets, config: dict, timings: dict) -> str:
+    lines = [f"# spartn experiment: {config['experiment'].get('profile', '?')}", ""]
+    seeds = config["experiment"]["seeds"]
+    lines.append(
+        f"Success rate (%), mean ± standard error over {len(seeds)} policy seed(s); "
+        f"{config['eval']['trials']} trials per held-out object, identical scene seeds for every method."
+    )
+    lines += [
+        "",
+        "## Table 1",
+        "",
+        "| Method | Input | " + " | ".join(SET_TITLES.get(s, s) for s in sets) + " |",
+        "|---|---|" + "---|" * len(sets),
+    ]
+    for m in methods:
+        lines.append(f"| {m.name} | {m.input} | " + " | ".join(_fmt(table.get(m.name, {}).get(s)) for s in sets) + " |")
+    pairs = [(m.name, m.name + "-imgaug") for m in methods if not m.image_aug]
+    pairs = [(a, b) for a, b in pairs if a in table and b in table]
+    if pairs:
+        s0 = sets[0]
+        lines += [
+            "",
+            f"## Table 2 (image augmentation, {SET_TITLES.get(s0, s0)})",
+            "",
+            "| Method | Image aug. | Success (%) |",
+            "|---|---|---|",
+        ]
+        for a, b in pairs:
+            lines.append(f"| {a} | without | {_fmt(table[a].get(s0))} |")
+            lines.append(f"| {a} | with | {_fmt(table[b].get(s0))} |")
+    lines += ["", "## Where the time went", "", "| stage | wall seconds | what |", "|---|---|---|"]
+    for stage, info in timings.items():
+        what = ", ".join(f"{k}={v}" for k, v in info.items() if k not in ("seconds", "key", "cached"))
+        lines.append(f"| {stage} | {info.get('seconds', '?')} | {what} |")
+    lines.append("")
+    return "\n".join(lines)
+
+
+def plot_success(table: dict, methods, sets, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = [m.name for m in methods if m.name in table]
+    fig, ax = plt.subplots(figsize=(1.2 + 1.1 * len(names), 3.2))
+    width = 0.8 / max(len(sets), 1)
+    for j, s in enumerate(sets):
+        means = [100 * table[n].get(s, {}).get("mean", np.nan) for n in names]
+        ses = [100 * table[n].get(s, {}).get("se", 0.0) for n in names]
+        ax.bar(np.arange(len(names)) + j * width, means, width, yerr=ses, capsize=3, label=SET_TITLES.get(s, s))
+    ax.set_xticks(np.arange(len(names)) + width * (len(sets) - 1) / 2, names, rotation=20, fontsize=8)
+    ax.set_ylabel("success rate (%)")
+    ax.set_ylim(0, 100)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def plot_fidelity(audit: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    vals = [d["psnr_perturbed"] for d in audit.get("demos", {}).values() if d.get("psnr_perturbed") is not None]
+    if not vals:
+        return
+    fig, ax = plt.subplots(figsize=(4, 3))
+    ax.hist(vals, bins=min(20, max(5, len(vals))))
+    ax.set_xlabel("PSNR at SPARTN perturbations vs oracle (dB)")
+    ax.set_ylabel("fields")
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def write_report(out: Path, config: dict, methods, seeds, timings: dict) -> dict:
+    """Write results.json, results.md and the plots under ``out/report``; returns results.json's content."""
+    out = Path(out)
+    sets = list(config["eval"]["sets"])
+    table = aggregate(out, methods, seeds, sets)
+    report = out / "report"
+    report.mkdir(parents=True, exist_ok=True)
+    results = {"profile": config["experiment"].get("profile"), "methods": table, "timings": timings, "config": config}
+    for name, text in (
+        ("results.json", json.dumps(results, indent=2)),
+        ("results.md", markdown_tables(table, methods, sets, config, timings)),
+    ):
+        tmp = out / f"{name}.tmp-{os.getpid()}"
+        tmp.write_text(text)
+        os.replace(tmp, out / name)
+    plot_success(table, methods, sets, report / "success.png")
+    audit = out / "nerfs" / "audit.json"
+    if audit.exists():
+        plot_fidelity(json.loads(audit.read_text()), report / "nerf_fidelity.png")
+    aug = out / "augment" / "nerf" / "aug_nerf.hdf5"
+    if aug.exists():
+        from spartn.augment.figures import show_augmented
+
+        show_augmented(aug, out / "collect" / "demos.hdf5", 0, report / "augmented_views.png")
+    videos = sorted((out / "eval").glob("*/seed_*/*/*.mp4"))
+    (report / "videos.txt").write_text("\n".join(str(v.relative_to(out)) for v in videos) + "\n")
+    return results

@@ -1,0 +1,367 @@
+"""The experiment runner: Algorithm 1 end to end on the bundled benchmark, cached and resumable.
+
+Stages (each a folder under ``--out`` with a ``done.json`` holding the hash of the settings it was made with, so a
+re-run skips finished work and a killed run resumes; ``force=("train",)`` redoes a stage):
+
+    collect  → demos.hdf5 (expert) and dart.hdf5 (DART)                      spartn.sim.collect
+    nerf     → nerfs/demo_<i>.field, one radiance field per demo               spartn.nerf.fit_many
+    augment  → aug_<synth>.hdf5 for nerf / homography / oracle                spartn.augment.augment
+    train    → policies/<method>/seed_<s>/ (BC on original + augmented, 50/50) spartn.policy.train
+    eval     → eval/<method>/seed_<s>/<set>/results.json (same scene seeds)   spartn.eval.rollout.evaluate
+    report   → results.json, results.md (Tables 1 and 2), plots, timings      spartn.experiments.report
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from spartn.experiments.config import load_profile
+
+STAGES = ("collect", "nerf", "augment", "train", "eval", "report")
+
+
+@dataclass(frozen=True)
+class Method:
+    """A row of Table 1: which demonstrations, which augmented set, with or without image augmentation."""
+
+    name: str
+    data: str  # "demos" | "dart" | "dagger"
+    synthesizer: str | None
+    image_aug: bool
+    input: str = "RGB"
+
+
+_BASE = {
+    "bc": ("demos", None),
+    "ha": ("demos", "homography"),
+    "dart": ("dart", None),
+    "spartn": ("demos", "nerf"),
+    "spartn-oracle": ("demos", "oracle"),
+    "dagger": ("dagger", None),
+}
+
+
+def parse_method(name: str) -> Method:
+    """``bc``, ``ha``, ``dart``, ``spartn``, ``spartn-oracle``, ``dagger``, each optionally ``-imgaug``."""
+    base, image_aug = (name[: -len("-imgaug")], True) if name.endswith("-imgaug") else (name, False)
+    if base not in _BASE:
+        raise ValueError(f"unknown method {name!r}: use {', '.join(_BASE)} (optionally with -imgaug)")
+    data, synth = _BASE[base]
+    return Method(name, data, synth, image_aug)
+
+
+def _digest(obj) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+class Cache:
+    """``done.json`` markers keyed by a settings hash; ``force`` names stages to redo."""
+
+    def __init__(self, root: Path, force=()):
+        self.root, self.force = root, set(force)
+
+    def done(self, stage: str, unit: Path, key) -> dict | None:
+        marker = unit / "done.json"
+        if stage in self.force or not marker.exists():
+            return None
+        info = json.loads(marker.read_text())
+        return info if info.get("key") == _digest(key) else None
+
+    def mark(self, unit: Path, key, info: dict) -> dict:
+        unit.mkdir(parents=True, exist_ok=True)
+        tmp = unit / f"done.json.tmp-{os.getpid()}"
+        tmp.write_text(json.dumps({"key": _digest(key), **info}, indent=2, default=str))
+        os.replace(tmp, unit / "done.json")
+        return info
+
+
+def _log(quiet: bool, msg: str) -> None:
+    if not quiet:
+        from rich.console import Console
+
+        Console(stderr=True).print(f"[bold cyan]spartn experiment[/] {msg}")
+
+
+def _train_job(job: dict) -> str:
+    import torch
+
+    from spartn.policy import TrainConfig, train
+
+    torch.set_num_threads(job.pop("threads"))
+    return str(train(TrainConfig(**job)))
+
+
+def _eval_job(job: dict) -> dict:
+    import torch
+
+    from spartn.eval.rollout import evaluate
+    from spartn.policy import Policy
+
+    torch.set_num_threads(1)
+    policy = Policy.load(job["checkpoint"])
+    return evaluate(
+        policy,
+        job["objects"],
+        trials=job["trials"],
+        seed=job["seed"],
+        out_dir=job["out"],
+        videos=job["videos"],
+        workers=1,
+        quiet=True,
+    )
+
+
+def run_experiment(
+    profile: str = "quick",
+    out="runs/quick",
+    overrides: list[str] | None = None,
+    force=(),
+    workers: int | None = None,
+    ray_address: str | None = None,
+    quiet: bool = False,
+) -> dict:
+    """Run (or resume) every stage of a profile under ``out``; returns the content of ``results.json``."""
+    from spartn.distributed import map_jobs
+
+    config = load_profile(profile, overrides)
+    bad = set(force) - set(STAGES)
+    if bad:
+        raise ValueError(f"--force {sorted(bad)}: stages are {', '.join(STAGES)}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps(config, indent=2))
+    cache = Cache(out, force)
+    exp, col, aug_cfg, tr, ev = (config[k] for k in ("experiment", "collect", "augment", "train", "eval"))
+    workers = workers or int(exp.get("workers", 1))
+    methods = [parse_method(m) for m in config["methods"]["run"]]
+    seeds = list(exp["seeds"])
+    timings: dict[str, dict] = {}
+
+    def timed(stage, fn):
+        t0 = time.perf_counter()
+        info = fn()
+        timings[stage] = {"seconds": round(time.perf_counter() - t0, 1), **(info or {})}
+        return info
+
+    # ---- collect -------------------------------------------------------------------------------------------
+    demos_path, dart_path = out / "collect" / "demos.hdf5", out / "collect" / "dart.hdf5"
+    need_dart = any(m.data == "dart" for m in methods) and int(col.get("dart_episodes", 0)) > 0
+
+    def collect_stage():
+        from spartn.sim.collect import collect
+
+        key = {"collect": col, "dart": need_dart}
+        if (info := cache.done("collect", out / "collect", key)) is not None:
+            return {**info, "cached": True}
+        _log(
+            quiet, f"collect: {col['episodes']} expert demos" + (f" + {col['dart_episodes']} DART" if need_dart else "")
+        )
+        collect(
+            col["objects"],
+            episodes=int(col["episodes"]),
+            seed=int(col["seed"]),
+            out=demos_path,
+            workers=workers,
+            image_size=int(col["image_size"]),
+            quiet=quiet,
+        )
+        if need_dart:
+            collect(
+                col["objects"],
+                episodes=int(col["dart_episodes"]),
+                seed=int(col["seed"]) + 1,
+                out=dart_path,
+                dart=True,
+                workers=workers,
+                image_size=int(col["image_size"]),
+                quiet=quiet,
+            )
+        from spartn.data import validate
+
+        s = validate(demos_path)
+        return cache.mark(
+            out / "collect", key, {"demos": s["demos"], "steps": s["steps"], "expert_success_rate": s["success_rate"]}
+        )
+
+    timed("collect", collect_stage)
+
+    # ---- nerf ---------------------------------------------------------------------------------------------
+    synths = sorted({m.synthesizer for m in methods if m.synthesizer})
+    nerf_dir = out / "nerfs"
+
+    def nerf_stage():
+        from spartn import nerf
+
+        key = {"collect": col, "nerf": config.get("nerf", {})}
+        if (info := cache.done("nerf", nerf_dir, key)) is not None:
+            return {**info, "cached": True}
+        steps = int(config.get("nerf", {}).get("steps", 0))
+        cfg = nerf.FieldConfig(steps=steps) if steps else None
+        _log(quiet, f"nerf: fitting one radiance field per demo into {nerf_dir}")
+        fields = nerf.fit_many(
+            demos_path, None, nerf_dir, config=cfg, workers=workers, ray_address=ray_address, quiet=quiet
+        )
+        return cache.mark(nerf_dir, key, {"nerfs_fitted": len(fields)})
+
+    if "nerf" in synths:
+        timed("nerf", nerf_stage)
+
+    # ---- augment ------------------------------------------------------------------------------------------
+    def augment_stage():
+        from spartn.augment import AugmentParams, augment
+
+        info_all = {}
+        for synth in synths:
+            unit = out / "augment" / synth
+            key = {"collect": col, "nerf": config.get("nerf", {}), "augment": aug_cfg, "synth": synth}
+            if (info := cache.done("augment", unit, key)) is not None:
+                info_all[synth] = info
+                continue
+            _log(quiet, f"augment: {synth}, N_aug={aug_cfg['n_aug']}")
+            params = AugmentParams(
+                synthesizer=synth,
+                n_aug=int(aug_cfg["n_aug"]),
+                alpha=float(aug_cfg["alpha"]),
+                beta=float(aug_cfg["beta"]),
+                steps=tuple(aug_cfg["window"]),
+                seed=int(aug_cfg["seed"]),
+            )
+            s = augment(
+                demos_path,
+                unit / f"aug_{synth}.hdf5",
+                params,
+                synth_kwargs={"nerf_dir": nerf_dir},
+                workers=workers,
+                ray_address=ray_address,
+                quiet=quiet,
+            )
+            info_all[synth] = cache.mark(unit, key, s)
+        return {
+            "frames_rendered": sum(i["samples"] for i in info_all.values()),
+            "clipped_fraction": {k: round(v["clipped_fraction"], 4) for k, v in info_all.items()},
+        }
+
+    if synths:
+        timed("augment", augment_stage)
+
+    # ---- train --------------------------------------------------------------------------------------------
+    def policy_dir(m: Method, seed: int) -> Path:
+        return out / "policies" / m.name / f"seed_{seed}"
+
+    def train_stage():
+        jobs, units = [], []
+        threads = max(1, (os.cpu_count() or 1) // max(1, workers))
+        for m in methods:
+            if m.data == "dagger":
+                continue
+            for seed in seeds:
+                data = dart_path if m.data == "dart" else demos_path
+                aug = out / "augment" / m.synthesizer / f"aug_{m.synthesizer}.hdf5" if m.synthesizer else None
+                job = {
+                    "data": str(data),
+                    "aug": str(aug) if aug else None,
+                    "encoder": tr["encoder"],
+                    "loss": tr["loss"],
+                    "steps": int(tr["steps"]),
+                    "batch": int(tr["batch"]),
+                    "lr": float(tr["lr"]),
+                    "seed": int(seed),
+                    "out": str(policy_dir(m, seed)),
+                    "image_aug": m.image_aug,
+                    "quiet": True,
+                }
+                key = {"job": job, "collect": col, "augment": aug_cfg if aug else None}
+                if cache.done("train", policy_dir(m, seed), key) is None:
+                    jobs.append({**job, "threads": threads})
+                    units.append((policy_dir(m, seed), key))
+        _log(quiet, f"train: {len(jobs)} BC policies ({tr['encoder']}, {tr['steps']} steps)")
+        paths = map_jobs(_train_job, jobs, workers=workers, ray_address=ray_address, desc="train", quiet=quiet)
+        for (unit, key), ckpt in zip(units, paths, strict=True):
+            cache.mark(unit, key, {"checkpoint": ckpt})
+        for m in methods:
+            if m.data == "dagger":
+                for seed in seeds:
+                    _train_dagger(m, seed)
+        return {"policies_trained": len(jobs)}
+
+    def _train_dagger(m: Method, seed: int) -> None:
+        from spartn.sim.dagger import dagger
+
+        unit = policy_dir(m, seed)
+        dg = config.get("dagger", {"rounds": 1, "episodes_per_round": 10})
+        key = {"dagger": dg, "train": tr, "collect": col, "seed": seed, "image_aug": m.image_aug}
+        if cache.done("train", unit, key) is not None:
+            return
+        _log(quiet, f"train: DAgger seed {seed}, {dg['rounds']} rounds × {dg['episodes_per_round']} episodes")
+        ckpt = dagger(
+            data=demos_path,
+            objects=col["objects"],
+            rounds=int(dg["rounds"]),
+            episodes_per_round=int(dg["episodes_per_round"]),
+            steps=int(tr["steps"]),
+            seed=int(seed),
+            out=unit,
+            encoder=tr["encoder"],
+            loss=tr["loss"],
+            batch=int(tr["batch"]),
+            lr=float(tr["lr"]),
+            image_aug=m.image_aug,
+            quiet=True,
+        )
+        cache.mark(unit, key, {"checkpoint": str(ckpt)})
+
+    timed("train", train_stage)
+
+    # ---- eval ---------------------------------------------------------------------------------------------
+    def eval_stage():
+        from spartn.sim.objects import resolve_objects
+
+        jobs, units = [], []
+        for set_name in ev["sets"]:
+            limit = int(ev.get("max_objects", 0))
+            # A limited set is the first `limit` objects (fixed order): every method sees the same ones.
+            objects = set_name if not limit else resolve_objects(set_name)[:limit]
+            for m in methods:
+                for seed in seeds:
+                    unit = out / "eval" / m.name / f"seed_{seed}" / set_name
+                    ckpt = json.loads((policy_dir(m, seed) / "done.json").read_text())["checkpoint"]
+                    job = {
+                        "checkpoint": ckpt,
+                        "objects": objects,
+                        "trials": int(ev["trials"]),
+                        "seed": int(ev["seed"]),
+                        "out": str(unit),
+                        "videos": int(ev.get("videos", 0)) if seed == seeds[0] else 0,
+                    }
+                    key = {"job": job, "train": tr, "mtime": os.path.getmtime(ckpt)}
+                    if cache.done("eval", unit, key) is None:
+                        jobs.append(job)
+                        units.append((unit, key))
+        _log(quiet, f"eval: {len(jobs)} policy × set evaluations, {ev['trials']} trials per object")
+        results = map_jobs(_eval_job, jobs, workers=workers, ray_address=ray_address, desc="eval", quiet=quiet)
+        for (unit, key), r in zip(units, results, strict=True):
+            cache.mark(unit, key, {"success_rate": r["success_rate"], "episodes": len(r["trials"])})
+        return {"episodes": sum(len(r["trials"]) for r in results)}
+
+    timed("eval", eval_stage)
+
+    # ---- report -------------------------------------------------------------------------------------------
+    from spartn.experiments.report import write_report
+
+    prev = out / "timings.json"
+    if prev.exists():  # a resumed run keeps the first run's times for stages it skipped
+        old = json.loads(prev.read_text())
+        for k, v in timings.items():
+            if v.get("cached") and k in old:
+                timings[k] = old[k]
+    prev.write_text(json.dumps(timings, indent=2))
+    t0 = time.perf_counter()
+    results = write_report(out, config, methods, seeds, timings)
+    timings["report"] = {"seconds": round(time.perf_counter() - t0, 1)}
+    prev.write_text(json.dumps(timings, indent=2))
+    return results

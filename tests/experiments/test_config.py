@@ -1,0 +1,79 @@
+"""Profiles are plain TOML with validated overrides; method names map onto Table 1's rows."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from spartn.experiments import PROFILES, load_profile, parse_method
+from spartn.experiments.report import aggregate, markdown_tables
+from spartn.experiments.runner import Cache
+
+
+@pytest.mark.parametrize("name", PROFILES)
+def test_bundled_profiles_load_and_name_known_methods(name):
+    config = load_profile(name)
+    assert config["experiment"]["profile"] == name
+    for m in config["methods"]["run"]:
+        parse_method(m)
+    assert config["augment"]["window"] == [5, 13]
+    assert config["augment"]["alpha"] == 0.2 and config["augment"]["beta"] == 0.003
+
+
+def test_paper_lite_has_every_method_and_three_seeds():
+    config = load_profile("paper-lite")
+    names = set(config["methods"]["run"])
+    assert {"bc", "bc-imgaug", "ha", "dart", "spartn", "spartn-oracle", "dagger"} <= names
+    assert len(config["experiment"]["seeds"]) >= 3
+    assert set(config["eval"]["sets"]) == {"heldout-id", "heldout-ood"}
+
+
+def test_overrides_are_parsed_and_checked():
+    config = load_profile("quick", ["train.steps=42", "methods.run=['bc']", "collect.objects=heldout-id"])
+    assert config["train"]["steps"] == 42
+    assert config["methods"]["run"] == ["bc"]
+    assert config["collect"]["objects"] == "heldout-id"
+    with pytest.raises(ValueError, match="no key 'stepz'"):
+        load_profile("quick", ["train.stepz=1"])
+    with pytest.raises(ValueError, match="no section"):
+        load_profile("quick", ["nope.x=1"])
+    with pytest.raises(ValueError, match="unknown profile"):
+        load_profile("fast")
+
+
+def test_method_parsing():
+    m = parse_method("spartn-imgaug")
+    assert (m.data, m.synthesizer, m.image_aug) == ("demos", "nerf", True)
+    assert parse_method("spartn-oracle").synthesizer == "oracle"
+    assert parse_method("ha").synthesizer == "homography"
+    assert parse_method("dart").data == "dart"
+    with pytest.raises(ValueError, match="unknown method"):
+        parse_method("gaddpg")
+
+
+def test_cache_skips_only_matching_settings(tmp_path):
+    cache = Cache(tmp_path)
+    unit = tmp_path / "stage"
+    assert cache.done("train", unit, {"a": 1}) is None
+    cache.mark(unit, {"a": 1}, {"checkpoint": "x"})
+    assert cache.done("train", unit, {"a": 1})["checkpoint"] == "x"
+    assert cache.done("train", unit, {"a": 2}) is None
+    assert Cache(tmp_path, force=["train"]).done("train", unit, {"a": 1}) is None
+
+
+def test_aggregate_mean_and_standard_error(tmp_path):
+    methods = [parse_method("bc"), parse_method("spartn")]
+    rates = {"bc": [0.2, 0.4, 0.3], "spartn": [0.6, 0.8, 0.7]}
+    for name, rs in rates.items():
+        for seed, r in enumerate(rs):
+            p = tmp_path / "eval" / name / f"seed_{seed}" / "heldout-ood"
+            p.mkdir(parents=True)
+            (p / "results.json").write_text(json.dumps({"success_rate": r}))
+    table = aggregate(tmp_path, methods, [0, 1, 2], ["heldout-ood"])
+    assert table["spartn"]["heldout-ood"]["mean"] == pytest.approx(0.7)
+    assert table["bc"]["heldout-ood"]["se"] == pytest.approx(0.1 / 3**0.5)
+    assert table["bc"]["heldout-ood"]["seeds"] == [0.2, 0.4, 0.3]
+    md = markdown_tables(table, methods, ["heldout-ood"], load_profile("quick"), {"collect": {"seconds": 3.0}})
+    assert "| spartn | RGB | 70.0 ± 5.8 |" in md
+    assert "| collect | 3.0 |" in md
