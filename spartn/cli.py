@@ -212,7 +212,7 @@ def experiment(
     profile: Annotated[str, typer.Argument(help="quick | paper-lite | paper, or a .toml path.")] = "quick",
     out: Annotated[Path | None, typer.Option(help="Run folder (default runs/<profile>).")] = None,
     set_: Annotated[list[str] | None, typer.Option("--set", help="Override: section.key=value.")] = None,
-    force: Annotated[list[str] | None, typer.Option(help="Redo a stage (collect|nerf|augment|train|eval|report).")] = None,
+    force: Annotated[list[str] | None, typer.Option(help="Redo a stage: collect, nerf, augment, …")] = None,
     workers: Annotated[int | None, typer.Option(help="Local worker processes (default: the profile's).")] = None,
     ray: Annotated[str | None, typer.Option(help="'local' or a Ray address for NeRF/augment/train/eval jobs.")] = None,
     quiet: Annotated[bool, typer.Option(help="No progress output.")] = False,
