@@ -1,0 +1,188 @@
+"""Training data for Algorithm 1 line 19: D (original) and D̃ (augmented), decoded into memory.
+
+Both sets are DESIGN §3 files read with :func:`spartn.data.load_demos` (validated). Images stay uint8
+tensors in memory (N×96×96×3 = 27 kB a sample, so 100k samples ≈ 2.8 GB), which makes sampling a
+mini-batch one gather. Mini-batches mix the two sets with equal probability (paper §3.4).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from spartn.data import DatasetError, Demo, load_demos
+
+
+@dataclass
+class SampleSet:
+    """Flat tensors over every sample of a list of demos."""
+
+    images: torch.Tensor  # (N, H, W, 3) uint8
+    actions: torch.Tensor  # (N, 7) float32, normalised
+    T_world_ee: torch.Tensor  # (N, 4, 4) float32
+
+    def __len__(self) -> int:
+        return int(self.actions.shape[0])
+
+    @classmethod
+    def from_demos(cls, demos: Sequence[Demo], image_size: tuple[int, int] | None = None) -> SampleSet:
+        demos = [d for d in demos if len(d) > 0]
+        if not demos:
+            H, W = image_size or (0, 0)
+            return cls(torch.zeros((0, H, W, 3), dtype=torch.uint8), torch.zeros((0, 7)), torch.zeros((0, 4, 4)))
+        images = torch.from_numpy(np.ascontiguousarray(np.concatenate([d.images for d in demos]), dtype=np.uint8))
+        actions = torch.from_numpy(np.concatenate([d.actions for d in demos]).astype(np.float32))
+        poses = torch.from_numpy(np.concatenate([d.T_world_ee for d in demos]).astype(np.float32))
+        return cls(images, actions, poses)
+
+    def take(self, index: torch.Tensor) -> SampleSet:
+        return SampleSet(self.images[index], self.actions[index], self.T_world_ee[index])
+
+
+def _image_size(demos: Sequence[Demo]) -> tuple[int, int] | None:
+    for d in demos:
+        if len(d):
+            return int(d.images.shape[1]), int(d.images.shape[2])
+    return None
+
+
+@dataclass
+class TrainingData:
+    """The original training split (plus DAgger extras), the augmented set, and the validation split."""
+
+    original: SampleSet
+    augmented: SampleSet
+    valid: SampleSet
+    action_scale: np.ndarray  # (7,)
+    image_size: tuple[int, int]
+    load_seconds: float
+
+    def summary(self) -> dict:
+        return {
+            "original_samples": len(self.original),
+            "augmented_samples": len(self.augmented),
+            "valid_samples": len(self.valid),
+            "image_size": list(self.image_size),
+            "load_seconds": round(self.load_seconds, 3),
+        }
+
+
+def load_training_data(
+    data: str | Path,
+    aug: str | Path | None = None,
+    extra: str | Path | Sequence[Demo] | None = None,
+) -> TrainingData:
+    """Read D (train split per ``/mask/train``, validation per ``/mask/valid``), D̃ and extra demos.
+
+    Augmented demos made from a validation demo (``demo_<i>`` named after its source) are dropped, so
+    the validation loss never sees views of its own scenes. ``extra`` (DAgger's aggregated relabels, a
+    list of :class:`Demo` or a §3 file) joins the original set.
+    """
+    t0 = time.perf_counter()
+    demos, meta = load_demos(data)
+    valid_names = set(meta.valid)
+    train = [d for d in demos if d.name not in valid_names]
+    valid = [d for d in demos if d.name in valid_names]
+    scale = np.asarray(meta.action_scale, dtype=np.float64)
+    if extra is not None:
+        if isinstance(extra, str | Path):
+            extra_demos, extra_meta = load_demos(extra)
+            _check_scale(extra, extra_meta.action_scale, scale)
+        else:
+            extra_demos = list(extra)
+        train = train + list(extra_demos)
+    size = _image_size(train) or _image_size(valid)
+    if size is None:
+        raise DatasetError(data, None, None, "no training samples")
+    aug_demos: list[Demo] = []
+    if aug is not None:
+        aug_demos, aug_meta = load_demos(aug)
+        _check_scale(aug, aug_meta.action_scale, scale)
+        aug_demos = [d for d in aug_demos if d.name not in valid_names]
+    for path, ds in ((data, train), (aug, aug_demos)):
+        for d in ds:
+            if len(d) and tuple(d.images.shape[1:3]) != size:
+                raise DatasetError(path, d.name, "obs/robot0_eye_in_hand_image",
+                                   f"image size {tuple(d.images.shape[1:3])} differs from the training set's {size}")
+    return TrainingData(
+        original=SampleSet.from_demos(train, size),
+        augmented=SampleSet.from_demos(aug_demos, size),
+        valid=SampleSet.from_demos(valid, size),
+        action_scale=scale,
+        image_size=size,
+        load_seconds=time.perf_counter() - t0,
+    )
+
+
+def _check_scale(path, other, scale) -> None:
+    if not np.allclose(np.asarray(other, dtype=np.float64), scale):
+        raise DatasetError(path, None, "data/attrs/action_scale", f"{np.asarray(other).tolist()} differs from "
+                           f"the original set's {scale.tolist()}")
+
+
+class MixedSampler:
+    """Mini-batches from D and D̃ with equal probability per sample (paper §3.4).
+
+    Each of the B samples first picks its set (D̃ with probability ``p_aug`` = 0.5, 0 with no D̃), then
+    a uniform index inside it. One seeded :class:`torch.Generator` drives everything, so a seed fixes
+    the batch sequence, and its state is saved in checkpoints for an exact ``--resume``.
+    """
+
+    def __init__(self, original: SampleSet, augmented: SampleSet | None, batch: int, seed: int, p_aug: float = 0.5):
+        if len(original) == 0:
+            raise ValueError("the original set is empty")
+        self.original = original
+        self.augmented = augmented if augmented is not None and len(augmented) else None
+        self.batch = int(batch)
+        self.p_aug = p_aug if self.augmented is not None else 0.0
+        self.generator = torch.Generator().manual_seed(int(seed))
+
+    def sample_indices(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(B,) bool ``from_aug`` and (B,) indices into the chosen set."""
+        g = self.generator
+        from_aug = torch.rand(self.batch, generator=g) < self.p_aug
+        u = torch.rand(self.batch, generator=g)
+        n_orig = len(self.original)
+        n_aug = len(self.augmented) if self.augmented is not None else 1
+        idx = torch.where(from_aug, (u * n_aug).long().clamp_max(n_aug - 1), (u * n_orig).long().clamp_max(n_orig - 1))
+        return from_aug, idx
+
+    def sample(self) -> tuple[SampleSet, torch.Tensor]:
+        """One mini-batch and its (B,) ``from_aug`` flags."""
+        from_aug, idx = self.sample_indices()
+        orig = self.original.take(idx[~from_aug])
+        if self.augmented is None or not bool(from_aug.any()):
+            return orig, from_aug
+        aug = self.augmented.take(idx[from_aug])
+        out = SampleSet(
+            torch.empty((self.batch, *orig.images.shape[1:]), dtype=torch.uint8),
+            torch.empty((self.batch, 7)),
+            torch.empty((self.batch, 4, 4)),
+        )
+        for name in ("images", "actions", "T_world_ee"):
+            dst = getattr(out, name)
+            dst[~from_aug] = getattr(orig, name)
+            dst[from_aug] = getattr(aug, name)
+        return out, from_aug
+
+    def state_dict(self) -> dict:
+        return {"generator": self.generator.get_state()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.generator.set_state(state["generator"])
+
+
+def measure_loader(sampler: MixedSampler, batches: int = 50) -> float:
+    """Samples per second drawn by ``sampler`` (gather + uint8 → float), a benchmark helper."""
+    t0 = time.perf_counter()
+    for _ in range(batches):
+        b, _ = sampler.sample()
+        b.images.permute(0, 3, 1, 2).float().div_(255.0)
+    return batches * sampler.batch / (time.perf_counter() - t0)
+
+

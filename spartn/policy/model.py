@@ -1,0 +1,175 @@
+"""The BC policy π(I, T_world_ee) of Algorithm 1 line 19: an image encoder and an MLP action head.
+
+Encoders (LeRobot habit: a dataclass config beside the model, saved in every checkpoint):
+  * ``conv`` — App. D.1: four conv layers + two feed-forward layers, batch norm and ReLU (CPU default);
+  * ``resnet18`` — App. C.1: torchvision's ResNet-18 (random init, or a local ImageNet state dict) .
+The head is a 3-layer ReLU MLP (512 units for App. C.1) whose pose output goes through tanh, so it predicts
+the normalised action of DESIGN §2 directly (× action_scale = the environment's bounds); the gripper is a
+separate logit trained with BCE.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+from torch import nn
+
+ENCODERS = ("conv", "resnet18")
+#: ImageNet statistics for the ResNet input (the pretrained weights expect them).
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+
+
+@dataclass
+class PolicyConfig:
+    """Everything needed to rebuild a policy network (stored inside each checkpoint)."""
+
+    encoder: str = "conv"
+    image_size: tuple[int, int] = (96, 96)
+    #: conv encoder: channels of the four conv layers and widths of its two feed-forward layers.
+    conv_channels: tuple[int, ...] = (32, 64, 128, 128)
+    conv_fc: tuple[int, int] = (256, 256)
+    #: hidden widths of the MLP head (two hidden layers + the output layer = 3 layers).
+    head_hidden: tuple[int, ...] = (512, 512)
+    #: feed T_world_ee (translation + first two rotation columns, 9 numbers) to the head; off as in the paper.
+    proprio: bool = False
+
+    def __post_init__(self):
+        if self.encoder not in ENCODERS:
+            raise ValueError(f"unknown encoder {self.encoder!r} (choose from {', '.join(ENCODERS)})")
+        self.image_size = tuple(int(s) for s in self.image_size)
+        self.conv_channels = tuple(int(c) for c in self.conv_channels)
+        self.conv_fc = tuple(int(c) for c in self.conv_fc)
+        self.head_hidden = tuple(int(c) for c in self.head_hidden)
+
+    def to_dict(self) -> dict:
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> PolicyConfig:
+        names = {f.name for f in dataclasses.fields(cls)}
+        return cls(**{k: v for k, v in d.items() if k in names})
+
+
+def _conv_bn_relu(c_in: int, c_out: int, kernel: int, stride: int) -> nn.Sequential:
+    return nn.Sequential(
+        nn.Conv2d(c_in, c_out, kernel, stride=stride, padding=kernel // 2, bias=False),
+        nn.BatchNorm2d(c_out),
+        nn.ReLU(inplace=True),
+    )
+
+
+class ConvEncoder(nn.Module):
+    """App. D.1 encoder: 4 strided conv layers (BN + ReLU) → flatten → 2 FC layers (BN + ReLU).
+
+    Input (B, 3, H, W) float in [0, 1]; output (B, conv_fc[-1]). At 96×96 the conv stack downsamples
+    16× to 6×6, keeping the spatial layout the grasp needs (no global pooling).
+    """
+
+    def __init__(self, cfg: PolicyConfig):
+        super().__init__()
+        layers, c_in = [], 3
+        for i, c in enumerate(cfg.conv_channels):
+            layers.append(_conv_bn_relu(c_in, c, 5 if i == 0 else 3, 2))
+            c_in = c
+        self.convs = nn.Sequential(*layers)
+        H, W = cfg.image_size
+        with torch.no_grad():
+            n_flat = self.convs(torch.zeros(1, 3, H, W)).numel()
+        fc1, fc2 = cfg.conv_fc
+        self.fc = nn.Sequential(
+            nn.Linear(n_flat, fc1, bias=False), nn.BatchNorm1d(fc1), nn.ReLU(inplace=True),
+            nn.Linear(fc1, fc2, bias=False), nn.BatchNorm1d(fc2), nn.ReLU(inplace=True),
+        )
+        self.out_dim = fc2
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = (x - 0.5) / 0.25
+        return self.fc(self.convs(x).flatten(1))
+
+
+class ResNet18Encoder(nn.Module):
+    """App. C.1 encoder: torchvision ResNet-18 without its classifier, (B, 3, H, W) in [0, 1] → (B, 512)."""
+
+    def __init__(self, cfg: PolicyConfig, weights: str | Path | None = None):
+        super().__init__()
+        from torchvision.models import resnet18
+
+        net = resnet18(weights=None)  # never download; pretrained weights come from a local file
+        if weights is not None:
+            state = torch.load(weights, map_location="cpu", weights_only=True)
+            state = {k: v for k, v in state.items() if not k.startswith("fc.")}
+            missing, _ = net.load_state_dict(state, strict=False)
+            if [k for k in missing if not k.startswith("fc.")]:
+                raise ValueError(f"{weights}: not a ResNet-18 state dict (missing {missing[:3]} ...)")
+        net.fc = nn.Identity()
+        self.net = net
+        self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
+        self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
+        self.out_dim = 512
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net((x - self.mean) / self.std)
+
+
+def build_encoder(cfg: PolicyConfig, weights=None) -> nn.Module:
+    if cfg.encoder == "conv":
+        if weights is not None:
+            raise ValueError("--weights is for the resnet18 encoder (the conv encoder trains from scratch)")
+        return ConvEncoder(cfg)
+    return ResNet18Encoder(cfg, weights)
+
+
+def proprio_features(T_world_ee: torch.Tensor) -> torch.Tensor:
+    """(B, 4, 4) → (B, 9): translation and the first two rotation columns (a continuous rotation code)."""
+    return torch.cat([T_world_ee[:, :3, 3], T_world_ee[:, :3, 0], T_world_ee[:, :3, 1]], dim=1)
+
+
+@dataclass
+class PolicyOutput:
+    pose: torch.Tensor  # (B, 6) normalised pose action in [-1, 1]
+    gripper_logit: torch.Tensor  # (B,)
+
+
+class BCPolicy(nn.Module):
+    """π(I, T_world_ee) → (normalised 6-D pose action, gripper logit).
+
+    ``forward`` takes uint8 images (B, H, W, 3) — the dataset's and the camera's format — so inference
+    and training share one preprocessing path.
+    """
+
+    def __init__(self, cfg: PolicyConfig, weights=None):
+        super().__init__()
+        self.config = cfg
+        self.encoder = build_encoder(cfg, weights)
+        n_in = self.encoder.out_dim + (9 if cfg.proprio else 0)
+        layers = []
+        for width in cfg.head_hidden:
+            layers += [nn.Linear(n_in, width), nn.ReLU(inplace=True)]
+            n_in = width
+        self.trunk = nn.Sequential(*layers)
+        self.pose_head = nn.Linear(n_in, 6)
+        self.gripper_head = nn.Linear(n_in, 1)
+
+    @staticmethod
+    def preprocess(images: torch.Tensor) -> torch.Tensor:
+        """(B, H, W, 3) uint8 → (B, 3, H, W) float in [0, 1]."""
+        return images.permute(0, 3, 1, 2).float().div_(255.0)
+
+    def forward_float(self, x: torch.Tensor, T_world_ee: torch.Tensor | None = None) -> PolicyOutput:
+        """x: (B, 3, H, W) float in [0, 1] (after image augmentation); T_world_ee (B, 4, 4) if proprio."""
+        z = self.encoder(x)
+        if self.config.proprio:
+            if T_world_ee is None:
+                raise ValueError("this policy was built with proprio=True and needs T_world_ee")
+            z = torch.cat([z, proprio_features(T_world_ee.to(z))], dim=1)
+        h = self.trunk(z)
+        return PolicyOutput(torch.tanh(self.pose_head(h)), self.gripper_head(h).squeeze(-1))
+
+    def forward(self, images: torch.Tensor, T_world_ee: torch.Tensor | None = None) -> PolicyOutput:
+        return self.forward_float(self.preprocess(images), T_world_ee)
+
+

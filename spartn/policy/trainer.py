@@ -1,0 +1,317 @@
+"""Behaviour cloning on D ∪ D̃ — Algorithm 1 line 19 (``π ← BC(D ∪ D̃)``), paper §3.4, App. C.1 / D.1.
+
+``train(TrainConfig(...))`` loads both sets into memory, draws mini-batches from D and D̃ with equal
+probability, optionally applies random crop + colour jitter (Table 2's image augmentations), freezes a
+ResNet-18 encoder for the first 20% of steps (freeze-then-train, App. C.1), optimises with Adam, and
+writes to ``out/``: ``checkpoint.pt`` (model + optimizer + step + RNG states + the full configs, every
+``ckpt_every`` steps and at the end), ``train_log.jsonl``, ``loss_curve.png`` and ``config.json``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from spartn.data import Demo
+from spartn.policy.data import MixedSampler, SampleSet, TrainingData, load_training_data
+from spartn.policy.losses import POSE_LOSSES, bc_loss
+from spartn.policy.model import ENCODERS, BCPolicy, PolicyConfig
+
+CHECKPOINT_NAME = "checkpoint.pt"
+CHECKPOINT_FORMAT = "spartn-policy/1"
+
+
+@dataclass
+class TrainConfig:
+    """One BC run. Defaults follow App. D.1 (conv encoder, MSE, Adam 5e-4, batch 64)."""
+
+    data: str | Path
+    aug: str | Path | None = None
+    encoder: str = "conv"
+    loss: str = "mse"
+    steps: int = 2000
+    batch: int = 64
+    lr: float = 5e-4
+    seed: int = 0
+    out: str | Path = "runs/bc"
+    image_aug: bool = False
+    weights: str | Path | None = None
+    resume: bool = False
+    device: str | None = None
+    quiet: bool = False
+    #: extra demos joining D (DAgger's aggregated relabels), a DESIGN §3 file.
+    extra: str | Path | None = None
+    #: probability that a sample comes from D̃ (paper §3.4: equal probability).
+    p_aug: float = 0.5
+    #: fraction of the steps with a frozen encoder (App. C.1: 20k of 100k); resnet18 only.
+    freeze_fraction: float = 0.2
+    gripper_weight: float = 1.0
+    proprio: bool = False
+    head_hidden: tuple[int, ...] = (512, 512)
+    #: conv encoder widths (App. D.1 gives the layer counts, not the widths).
+    conv_channels: tuple[int, ...] = (32, 64, 128, 128)
+    conv_fc: tuple[int, int] = (256, 256)
+    ckpt_every: int = 1000
+    eval_every: int = 250
+    log_every: int = 25
+    #: torch intra-op threads while training (None: leave torch's setting).
+    threads: int | None = None
+
+    def __post_init__(self):
+        if self.encoder not in ENCODERS:
+            raise ValueError(f"unknown encoder {self.encoder!r} (choose from {', '.join(ENCODERS)})")
+        if self.loss not in POSE_LOSSES:
+            raise ValueError(f"unknown loss {self.loss!r} (choose from {', '.join(POSE_LOSSES)})")
+        if self.steps < 1 or self.batch < 2:
+            raise ValueError(f"need steps >= 1 and batch >= 2 (batch norm), got steps={self.steps} batch={self.batch}")
+        if not 0.0 <= self.p_aug <= 1.0 or not 0.0 <= self.freeze_fraction < 1.0:
+            raise ValueError("p_aug must be in [0, 1] and freeze_fraction in [0, 1)")
+        if self.lr <= 0:
+            raise ValueError(f"lr must be positive, got {self.lr}")
+        self.head_hidden = tuple(int(h) for h in self.head_hidden)
+        self.conv_channels = tuple(int(c) for c in self.conv_channels)
+        self.conv_fc = tuple(int(c) for c in self.conv_fc)
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        return {k: (str(v) if isinstance(v, Path) else list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
+
+    @property
+    def freeze_steps(self) -> int:
+        return int(round(self.freeze_fraction * self.steps)) if self.encoder == "resnet18" else 0
+
+
+class ImageAugment:
+    """Random crop (edge-pad by ``pad`` px, crop back to H×W) + colour jitter, per sample (Table 2).
+
+    torchvision.transforms.v2 on float (B, 3, H, W) in [0, 1]; randomness from torch's global RNG, which
+    :func:`train` seeds and checkpoints.
+    """
+
+    def __init__(self, image_size: tuple[int, int], pad: int = 4, brightness: float = 0.2, contrast: float = 0.2,
+                 saturation: float = 0.2, hue: float = 0.0):
+        from torchvision.transforms import v2
+
+        self.transform = v2.Compose([
+            v2.Pad(pad, padding_mode="edge"),
+            v2.RandomCrop(tuple(image_size)),
+            v2.ColorJitter(brightness=brightness, contrast=contrast, saturation=saturation, hue=hue),
+        ])
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.stack([self.transform(img) for img in x]).clamp_(0.0, 1.0)
+
+
+def _atomic_save(obj, path: Path) -> None:
+    tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _batch_loss(model, batch: SampleSet, scale: torch.Tensor, cfg: TrainConfig, device, augment=None):
+    x = BCPolicy.preprocess(batch.images.to(device))
+    if augment is not None:
+        x = augment(x)
+    out = model.forward_float(x, batch.T_world_ee.to(device) if cfg.proprio else None)
+    return bc_loss(out.pose, out.gripper_logit, batch.actions.to(device), scale, cfg.loss, cfg.gripper_weight)
+
+
+@torch.no_grad()
+def validation_loss(model: BCPolicy, valid: SampleSet, scale: torch.Tensor, cfg: TrainConfig, device,
+                    chunk: int = 256) -> float | None:
+    """Mean BC loss over the validation split in eval mode (None when there is no split)."""
+    if len(valid) == 0:
+        return None
+    was_training = model.training
+    model.eval()
+    total = 0.0
+    for start in range(0, len(valid), chunk):
+        idx = torch.arange(start, min(start + chunk, len(valid)))
+        loss, _ = _batch_loss(model, valid.take(idx), scale, cfg, device)
+        total += float(loss) * len(idx)
+    model.train(was_training)
+    return total / len(valid)
+
+
+def _set_encoder_frozen(model: BCPolicy, frozen: bool) -> None:
+    model.encoder.requires_grad_(not frozen)
+    # A frozen encoder keeps its batch-norm statistics too (eval mode), as a truly fixed feature extractor.
+    model.encoder.train(not frozen)
+
+
+def _progress(quiet: bool):
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    disable = quiet or not sys.stderr.isatty()
+    return Progress(TextColumn("train"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[status]}"),
+                    TimeRemainingColumn(), disable=disable, transient=False)
+
+
+def plot_loss_curve(log: Sequence[dict], path: Path) -> Path:
+    """Training loss (and validation loss where logged) against step, as a PNG (matplotlib Agg)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tr = [(r["step"], r["loss"]) for r in log if "loss" in r]
+    va = [(r["step"], r["valid_loss"]) for r in log if r.get("valid_loss") is not None]
+    fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
+    if tr:
+        ax.plot(*zip(*tr, strict=True), label="train")
+    if va:
+        ax.plot(*zip(*va, strict=True), "o-", label="valid")
+    ax.set_xlabel("step")
+    ax.set_ylabel("BC loss")
+    if tr and min(v for _, v in tr) > 0:
+        ax.set_yscale("log")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    tmp = path.with_name(f"tmp-{os.getpid()}-{path.name}")
+    fig.savefig(tmp, format="png")
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
+
+
+@contextlib.contextmanager
+def _torch_settings(threads: int | None):
+    """Deterministic kernels and the thread count for the duration of a run, restored afterwards."""
+    prev_det = torch.are_deterministic_algorithms_enabled()
+    prev_threads = torch.get_num_threads()
+    torch.use_deterministic_algorithms(True, warn_only=True)
+    if threads:
+        torch.set_num_threads(int(threads))
+    try:
+        yield
+    finally:
+        torch.use_deterministic_algorithms(prev_det)
+        torch.set_num_threads(prev_threads)
+
+
+def build_policy(cfg: TrainConfig, image_size: tuple[int, int]) -> BCPolicy:
+    pcfg = PolicyConfig(encoder=cfg.encoder, image_size=tuple(image_size), head_hidden=cfg.head_hidden,
+                        conv_channels=cfg.conv_channels, conv_fc=cfg.conv_fc, proprio=cfg.proprio)
+    return BCPolicy(pcfg, weights=cfg.weights)
+
+
+def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
+          data: TrainingData | None = None) -> Path:
+    """Train a BC policy (Alg. 1 line 19). Returns the path of the final checkpoint.
+
+    Args:
+        config: the run (see :class:`TrainConfig`).
+        extra: demos joining D in memory (DAgger), in addition to ``config.extra``.
+        data: already loaded training data (skips reading the files; benchmarks and DAgger reuse it).
+    """
+    cfg = config
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    ckpt_path = out / CHECKPOINT_NAME
+    device = torch.device(cfg.device or "cpu")
+    if data is None:
+        extras: list[Demo] = []
+        if cfg.extra is not None:
+            from spartn.data import load_demos
+
+            extras += load_demos(cfg.extra)[0]
+        if extra is not None:
+            extras += list(load_demos(extra)[0]) if isinstance(extra, str | Path) else list(extra)
+        data = load_training_data(cfg.data, cfg.aug, extras or None)
+
+    with _torch_settings(cfg.threads):
+        torch.manual_seed(cfg.seed)
+        model = build_policy(cfg, data.image_size).to(device)
+        optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+        sampler = MixedSampler(data.original, data.augmented, cfg.batch, cfg.seed, cfg.p_aug)
+        scale = torch.as_tensor(data.action_scale, dtype=torch.float32, device=device)
+        augment = ImageAugment(data.image_size) if cfg.image_aug else None
+        step, log = 0, []
+        if cfg.resume and ckpt_path.exists():
+            ckpt = torch.load(ckpt_path, map_location=device, weights_only=False)
+            _check_resumable(ckpt, cfg)
+            model.load_state_dict(ckpt["model"])
+            optimizer.load_state_dict(ckpt["optimizer"])
+            sampler.load_state_dict(ckpt["sampler"])
+            torch.set_rng_state(ckpt["torch_rng"])
+            step, log = int(ckpt["step"]), list(ckpt.get("log", []))
+        _atomic_write_text(out / "config.json", json.dumps({"train": cfg.to_dict(), "policy": model.config.to_dict(),
+                                                             "data": data.summary()}, indent=2))
+
+        def save(step_now: int) -> None:
+            _atomic_save({
+                "format": CHECKPOINT_FORMAT,
+                "policy_config": model.config.to_dict(),
+                "train_config": cfg.to_dict(),
+                "action_scale": np.asarray(data.action_scale, dtype=np.float64).tolist(),
+                "image_size": list(data.image_size),
+                "model": model.state_dict(),
+                "optimizer": optimizer.state_dict(),
+                "sampler": sampler.state_dict(),
+                "torch_rng": torch.get_rng_state(),
+                "step": step_now,
+                "log": log,
+                "data": data.summary(),
+            }, ckpt_path)
+            _atomic_write_text(out / "train_log.jsonl", "".join(json.dumps(r) + "\n" for r in log))
+            plot_loss_curve(log, out / "loss_curve.png")
+
+        model.train()
+        t_start = time.perf_counter()
+        run_loss, run_n, run_aug = 0.0, 0, 0.0
+        with _progress(cfg.quiet) as bar:
+            task = bar.add_task("train", total=cfg.steps, completed=step, status="")
+            while step < cfg.steps:
+                _set_encoder_frozen(model, step < cfg.freeze_steps)
+                batch, from_aug = sampler.sample()
+                loss, parts = _batch_loss(model, batch, scale, cfg, device, augment)
+                if not math.isfinite(float(loss.detach())):
+                    raise FloatingPointError(f"BC loss became {float(loss)} at step {step}")
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                optimizer.step()
+                step += 1
+                run_loss += float(loss.detach())
+                run_n += 1
+                run_aug += float(from_aug.float().mean())
+                if step % cfg.log_every == 0 or step == cfg.steps:
+                    record = {"step": step, "loss": run_loss / run_n, **parts, "aug_fraction": run_aug / run_n,
+                              "frozen_encoder": step <= cfg.freeze_steps,
+                              "elapsed_s": round(time.perf_counter() - t_start, 3)}
+                    if step % cfg.eval_every == 0 or step == cfg.steps:
+                        record["valid_loss"] = validation_loss(model, data.valid, scale, cfg, device)
+                    log.append(record)
+                    bar.update(task, status=f"loss {record['loss']:.4f}")
+                    run_loss, run_n, run_aug = 0.0, 0, 0.0
+                bar.update(task, completed=step)
+                if step % cfg.ckpt_every == 0 and step < cfg.steps:
+                    save(step)
+        save(step)
+    return ckpt_path
+
+
+def _check_resumable(ckpt: dict, cfg: TrainConfig) -> None:
+    old = ckpt.get("train_config", {})
+    for key in ("encoder", "loss", "batch", "proprio", "seed"):
+        if key in old and old[key] != getattr(cfg, key) and not (
+            isinstance(old[key], list) and tuple(old[key]) == getattr(cfg, key)
+        ):
+            raise ValueError(f"--resume: checkpoint has {key}={old[key]!r} but this run asks {getattr(cfg, key)!r}")

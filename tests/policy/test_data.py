@@ -1,0 +1,82 @@
+"""Training data: memory layout, the validation split, and §3.4's equal-probability mixing of D and D̃."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from spartn.data import DatasetError, DatasetMeta, read_meta, write_demos
+from spartn.policy.data import MixedSampler, load_training_data
+from tests.policy.synthetic import camera, synthetic_demos, write_synthetic
+
+
+def test_loads_train_and_valid_splits_as_uint8(demos_file):
+    data = load_training_data(demos_file)
+    meta = read_meta(demos_file)
+    assert len(meta.valid) == 1
+    assert len(data.valid) == 8 and len(data.original) == 24 and len(data.augmented) == 0
+    assert data.original.images.dtype == torch.uint8
+    assert data.original.images.shape == (24, 32, 32, 3)
+    np.testing.assert_allclose(data.action_scale, meta.action_scale)
+
+
+def test_mixing_ratio_is_one_half(tmp_path, demos_file):
+    aug = write_synthetic(tmp_path / "aug.hdf5", n_demos=4, steps=30, seed=5)
+    data = load_training_data(demos_file, aug)
+    sampler = MixedSampler(data.original, data.augmented, batch=64, seed=0)
+    fractions = [float(sampler.sample_indices()[0].float().mean()) for _ in range(1000)]
+    # The augmented set is 4x larger, yet each sample comes from it with probability 1/2 (paper §3.4).
+    assert abs(np.mean(fractions) - 0.5) < 0.05
+
+
+def test_mixed_batches_hold_the_right_samples(tmp_path, demos_file):
+    aug = write_synthetic(tmp_path / "aug.hdf5", n_demos=2, steps=5, seed=9)
+    data = load_training_data(demos_file, aug)
+    sampler = MixedSampler(data.original, data.augmented, batch=32, seed=3)
+    batch, from_aug = sampler.sample()
+    orig_actions = {tuple(a) for a in data.original.actions.tolist()}
+    aug_actions = {tuple(a) for a in data.augmented.actions.tolist()}
+    for a, flag in zip(batch.actions.tolist(), from_aug.tolist(), strict=True):
+        assert tuple(a) in (aug_actions if flag else orig_actions)
+
+
+def test_without_augmented_set_only_original(demos_file):
+    data = load_training_data(demos_file)
+    sampler = MixedSampler(data.original, data.augmented, batch=16, seed=0)
+    assert not any(bool(sampler.sample()[1].any()) for _ in range(50))
+
+
+def test_sampler_is_seeded(demos_file):
+    data = load_training_data(demos_file)
+    a = MixedSampler(data.original, None, batch=16, seed=7)
+    b = MixedSampler(data.original, None, batch=16, seed=7)
+    c = MixedSampler(data.original, None, batch=16, seed=8)
+    ia, ib, ic = (torch.cat([s.sample_indices()[1] for _ in range(5)]) for s in (a, b, c))
+    assert torch.equal(ia, ib) and not torch.equal(ia, ic)
+
+
+def test_augmented_views_of_validation_demos_are_dropped(tmp_path, demos_file):
+    valid = read_meta(demos_file).valid  # ["demo_3"]
+    aug = write_synthetic(tmp_path / "aug.hdf5", n_demos=4, steps=3, seed=1)
+    data = load_training_data(demos_file, aug)
+    assert valid == ["demo_3"] and len(data.augmented) == 3 * 3
+
+
+def test_extra_demos_join_the_original_set(demos_file):
+    extra = synthetic_demos(2, 5, seed=4, offset=100)
+    data = load_training_data(demos_file, extra=extra)
+    assert len(data.original) == 24 + 10
+
+
+def test_mismatched_action_scale_is_rejected(tmp_path, demos_file):
+    meta = DatasetMeta(camera=camera(), gripper_mask=np.zeros((32, 32), bool), action_scale=np.full(7, 0.5))
+    aug = write_demos(tmp_path / "aug.hdf5", synthetic_demos(1, 3, seed=2), meta)
+    with pytest.raises(DatasetError, match="action_scale"):
+        load_training_data(demos_file, aug)
+
+
+def test_mismatched_image_size_is_rejected(tmp_path, demos_file):
+    aug = write_synthetic(tmp_path / "aug.hdf5", n_demos=1, steps=3, size=48)
+    with pytest.raises(DatasetError, match="image size"):
+        load_training_data(demos_file, aug)
