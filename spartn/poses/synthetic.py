@@ -1,0 +1,218 @@
+"""A small textured PyBullet scene seen from a wrist-like trajectory, with ground-truth camera poses.
+
+Test and benchmark fixture for the real-robot pose path (paper §3.3, App. C.2): it stands in for a robot
+demonstration when checking that COLMAP (Alg. 1 line 5) registers frames and that the scale/frame solve
+(Eq. 8–10) recovers the truth. It renders with PyBullet's CPU ``ER_TINY_RENDERER`` like the benchmark
+(DESIGN §5) and paints a constant "gripper" into the bottom of every frame, so gripper masking and mask
+estimation are exercised too. Nothing here is used by the pipeline on real data.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from spartn.geometry import invert, make_pose
+
+#: OpenCV camera axes → OpenGL camera axes (DESIGN §1).
+CV_TO_GL = np.diag([1.0, -1.0, -1.0, 1.0])
+
+
+@dataclass
+class SyntheticScene:
+    """Rendered frames of one synthetic "demo".
+
+    images: (N, H, W, 3) uint8 with the gripper painted in; T_world_cam: (N, 4, 4) OpenCV poses;
+    K: (3, 3) intrinsics (pixel centres at u + 0.5); gripper_mask: (H, W) bool;
+    scan_images / T_world_cam_scan: the optional pre-demo scan views (§5.1), same conventions.
+    """
+
+    images: np.ndarray
+    T_world_cam: np.ndarray
+    K: np.ndarray
+    gripper_mask: np.ndarray
+    scan_images: np.ndarray | None = None
+    T_world_cam_scan: np.ndarray | None = None
+
+
+def intrinsics(size: int, fov_deg: float = 90.0) -> np.ndarray:
+    """(3, 3) K of a square PyBullet camera: f = (W/2)/tan(fov/2), c = W/2 (pixel centres at u + 0.5, as in
+    ``spartn.sim.scene.intrinsics``)."""
+    f = 0.5 * size / np.tan(np.deg2rad(fov_deg) / 2)
+    c = size / 2.0
+    return np.array([[f, 0.0, c], [0.0, f, c], [0.0, 0.0, 1.0]])
+
+
+def look_at(eye: np.ndarray, target: np.ndarray, up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """OpenCV ``T_world_cam`` (4, 4) at ``eye`` (3,) looking at ``target`` (3,) (+z forward, +y down)."""
+    eye, target = np.asarray(eye, float), np.asarray(target, float)
+    z = target - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, np.asarray(up, float))
+    if np.linalg.norm(x) < 1e-6:
+        x = np.cross(z, np.array([0.0, 1.0, 0.0]))
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    return make_pose(np.stack([x, y, z], axis=1), eye)
+
+
+def wrist_trajectory(n: int, rng: np.random.Generator, target=(0.0, 0.0, 0.02)) -> np.ndarray:
+    """(n, 4, 4) a wrist-camera approach: from ~0.4 m away and 45° up down to ~0.15 m, sweeping sideways.
+
+    Like the benchmark expert's straight approach (DESIGN §5) but with the small lateral arc a real
+    demonstration has; it gives SfM some baseline.
+    """
+    target = np.asarray(target, float)
+    s = np.linspace(0.0, 1.0, n)
+    yaw0 = rng.uniform(-np.pi, np.pi)
+    yaw = yaw0 + 0.5 * s
+    elev = np.deg2rad(50.0 + 20.0 * s)
+    radius = 0.40 - 0.25 * s
+    eyes = target + radius[:, None] * np.stack(
+        [np.cos(elev) * np.cos(yaw), np.cos(elev) * np.sin(yaw), np.sin(elev)], axis=1
+    )
+    return np.stack([look_at(e, target) for e in eyes])
+
+
+def scan_trajectory(n: int, target=(0.0, 0.0, 0.02), radius: float = 0.35) -> np.ndarray:
+    """(n, 4, 4) the pre-demo scan of §5.1: a fixed ring of views around the workspace centre."""
+    target = np.asarray(target, float)
+    yaw = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    elev = np.deg2rad(55.0)
+    eyes = target + radius * np.stack(
+        [np.cos(elev) * np.cos(yaw), np.cos(elev) * np.sin(yaw), np.full(n, np.sin(elev))], axis=1
+    )
+    return np.stack([look_at(e, target) for e in eyes])
+
+
+def finger_mask(size: int) -> np.ndarray:
+    """(size, size) bool: two open fingers rising from the bottom edge (like the benchmark's gripper)."""
+    v, u = np.mgrid[0:size, 0:size] / size
+    fingers = (np.abs(u - 0.27) < 0.07) | (np.abs(u - 0.73) < 0.07)
+    return fingers & (v > 0.78) | ((v > 0.93) & (np.abs(u - 0.5) < 0.3))
+
+
+def _texture(rng: np.random.Generator, size: int = 256) -> np.ndarray:
+    """(size, size, 3) uint8 high-frequency random texture (blobs of colour at several scales)."""
+    img = np.zeros((size, size, 3))
+    for cells, weight in ((8, 0.5), (16, 0.7), (32, 1.0), (64, 1.0), (128, 0.7)):
+        coarse = rng.uniform(0, 1, (cells, cells, 3))
+        img += weight * np.kron(coarse, np.ones((size // cells, size // cells, 1)))
+    img = (img - img.min()) / (img.max() - img.min())
+    return (255 * img).astype(np.uint8)
+
+
+def _grid_mesh(side: float, cells: int):
+    """A flat square mesh at z = 0: (vertices, triangle indices, uvs) with ``cells``² quads."""
+    g = np.linspace(-side / 2, side / 2, cells + 1)
+    x, y = np.meshgrid(g, g, indexing="ij")
+    verts = np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], axis=1)
+    uvs = (verts[:, :2] / side + 0.5).tolist()
+    idx = []
+    for i in range(cells):
+        for j in range(cells):
+            a, b = i * (cells + 1) + j, (i + 1) * (cells + 1) + j
+            idx += [a, b, b + 1, a, b + 1, a + 1]
+    return verts.tolist(), idx, uvs
+
+
+def _box_mesh(half: np.ndarray, cells: int):
+    """A box of half extents (3,) with each face split into ``cells``² quads: (vertices, indices, uvs)."""
+    verts, idx, uvs = [], [], []
+    g = np.linspace(-1.0, 1.0, cells + 1)
+    for axis in range(3):
+        for sign in (-1.0, 1.0):
+            u_ax, v_ax = [a for a in range(3) if a != axis]
+            base = len(verts)
+            for a in g:
+                for b in g:
+                    pt = np.zeros(3)
+                    pt[axis], pt[u_ax], pt[v_ax] = sign, a, b
+                    verts.append((pt * half).tolist())
+                    uvs.append([(a + 1) / 2, (b + 1) / 2])
+            for i in range(cells):
+                for j in range(cells):
+                    q = [base + i * (cells + 1) + j, base + (i + 1) * (cells + 1) + j,
+                         base + (i + 1) * (cells + 1) + j + 1, base + i * (cells + 1) + j + 1]
+                    tri = [q[0], q[1], q[2], q[0], q[2], q[3]]
+                    # Outward winding: flip on the faces whose (u, v, n) frame is left-handed.
+                    if sign * (1 if (axis == 1) else -1) < 0:
+                        tri = [q[0], q[2], q[1], q[0], q[3], q[2]]
+                    idx += tri
+    return verts, idx, uvs
+
+
+def _view_matrix(T_world_cam: np.ndarray) -> list[float]:
+    """PyBullet's column-major view matrix (OpenGL camera-from-world) from an OpenCV ``T_world_cam``."""
+    return list(invert(T_world_cam @ CV_TO_GL).T.reshape(-1))
+
+
+def render_scene(
+    n_frames: int = 24,
+    size: int = 96,
+    seed: int = 0,
+    n_scan: int = 0,
+    gripper: bool = True,
+) -> SyntheticScene:
+    """Render a textured table with a few textured blocks from :func:`wrist_trajectory`.
+
+    Args:
+        n_frames: N demo frames. size: image side (H = W). seed: scene and trajectory seed.
+        n_scan: number of pre-demo scan views (0 = none). gripper: paint the constant gripper in.
+    Returns:
+        :class:`SyntheticScene` (takes ~30 ms a frame on one CPU core at 96²).
+    """
+    import imageio.v3 as iio
+    import pybullet as p
+    import pybullet_data
+
+    rng = np.random.default_rng(seed)
+    client = p.connect(p.DIRECT)
+    try:
+        p.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=client)
+        with tempfile.TemporaryDirectory() as tmp:
+            # A finely triangulated table: TinyRenderer interpolates texture coordinates affinely in screen
+            # space, so a texture on large triangles is warped non-projectively and SfM geometry goes wrong.
+            verts, idx, uvs = _grid_mesh(0.8, 48)
+            table_vis = p.createVisualShape(p.GEOM_MESH, vertices=verts, indices=idx, uvs=uvs,
+                                            normals=[[0, 0, 1]] * len(verts), physicsClientId=client)
+            plane = p.createMultiBody(0, -1, table_vis, basePosition=[0, 0, 0], physicsClientId=client)
+            tex_path = Path(tmp) / "table.png"
+            iio.imwrite(tex_path, _texture(rng, 1024))
+            tex = p.loadTexture(str(tex_path), physicsClientId=client)
+            p.changeVisualShape(plane, -1, textureUniqueId=tex, physicsClientId=client)
+            for i in range(4):
+                half = rng.uniform(0.015, 0.035, 3)
+                bv, bi, bu = _box_mesh(half, 6)
+                vis = p.createVisualShape(p.GEOM_MESH, vertices=bv, indices=bi, uvs=bu, physicsClientId=client)
+                pos = [*rng.uniform(-0.08, 0.08, 2), half[2]]
+                body = p.createMultiBody(0, -1, vis, basePosition=pos, physicsClientId=client)
+                bpath = Path(tmp) / f"box{i}.png"
+                iio.imwrite(bpath, _texture(rng, 128))
+                p.changeVisualShape(body, -1, textureUniqueId=p.loadTexture(str(bpath), physicsClientId=client),
+                                    physicsClientId=client)
+            proj = p.computeProjectionMatrixFOV(90.0, 1.0, 0.035, 2.0, physicsClientId=client)
+
+            def shoot(T):
+                out = p.getCameraImage(size, size, _view_matrix(T), proj, renderer=p.ER_TINY_RENDERER,
+                                       physicsClientId=client)
+                return np.asarray(out[2], dtype=np.uint8).reshape(size, size, 4)[..., :3]
+
+            T_demo = wrist_trajectory(n_frames, rng)
+            images = np.stack([shoot(T) for T in T_demo])
+            T_scan = scan_trajectory(n_scan) if n_scan else None
+            scan = np.stack([shoot(T) for T in T_scan]) if n_scan else None
+    finally:
+        p.disconnect(client)
+    mask = finger_mask(size)
+    if gripper:
+        # A dark, slightly shaded finger (constant in every frame, like a rigidly mounted gripper).
+        shade = (40 + 30 * np.linspace(0, 1, size))[None, :, None]
+        paint = np.broadcast_to(shade, (size, size, 3)).astype(np.uint8)
+        images[:, mask] = paint[mask]
+        if scan is not None:
+            scan[:, mask] = paint[mask]
+    return SyntheticScene(images, T_demo, intrinsics(size), mask, scan, T_scan)
