@@ -41,7 +41,9 @@ class SampleSet:
         return cls(images, actions, poses)
 
     def take(self, index: torch.Tensor) -> SampleSet:
-        return SampleSet(self.images[index], self.actions[index], self.T_world_ee[index])
+        """The samples at (B,) ``index``; numpy's gather (one memcpy per row) is ~10× torch's for uint8."""
+        i = np.asarray(index, dtype=np.int64)
+        return SampleSet(*(torch.from_numpy(t.numpy()[i]) for t in (self.images, self.actions, self.T_world_ee)))
 
 
 def _image_size(demos: Sequence[Demo]) -> tuple[int, int] | None:
@@ -153,22 +155,19 @@ class MixedSampler:
         return from_aug, idx
 
     def sample(self) -> tuple[SampleSet, torch.Tensor]:
-        """One mini-batch and its (B,) ``from_aug`` flags."""
+        """One mini-batch and its (B,) ``from_aug`` flags (row b came from D̃ iff ``from_aug[b]``)."""
         from_aug, idx = self.sample_indices()
-        orig = self.original.take(idx[~from_aug])
         if self.augmented is None or not bool(from_aug.any()):
-            return orig, from_aug
-        aug = self.augmented.take(idx[from_aug])
-        out = SampleSet(
-            torch.empty((self.batch, *orig.images.shape[1:]), dtype=torch.uint8),
-            torch.empty((self.batch, 7)),
-            torch.empty((self.batch, 4, 4)),
-        )
+            return self.original.take(idx), from_aug
+        flags = from_aug.numpy()
+        parts = (self.original.take(idx[~from_aug]), self.augmented.take(idx[from_aug]))
+        fields = []
         for name in ("images", "actions", "T_world_ee"):
-            dst = getattr(out, name)
-            dst[~from_aug] = getattr(orig, name)
-            dst[from_aug] = getattr(aug, name)
-        return out, from_aug
+            orig, aug = (getattr(p, name).numpy() for p in parts)
+            dst = np.empty((self.batch, *orig.shape[1:]), dtype=orig.dtype)
+            dst[~flags], dst[flags] = orig, aug
+            fields.append(torch.from_numpy(dst))
+        return SampleSet(*fields), from_aug
 
     def state_dict(self) -> dict:
         return {"generator": self.generator.get_state()}
