@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from spartn.data import DatasetError, Demo, load_demos
+from spartn.data import DatasetError, Demo, load_demos, read_meta
 
 
 @dataclass
@@ -92,12 +92,7 @@ def load_training_data(
     valid = [d for d in demos if d.name in valid_names]
     scale = np.asarray(meta.action_scale, dtype=np.float64)
     if extra is not None:
-        if isinstance(extra, str | Path):
-            extra_demos, extra_meta = load_demos(extra)
-            _check_scale(extra, extra_meta.action_scale, scale)
-        else:
-            extra_demos = list(extra)
-        train = train + list(extra_demos)
+        train = train + (load_extra_demos(extra, data) if isinstance(extra, str | Path) else list(extra))
     size = _image_size(train) or _image_size(valid)
     if size is None:
         raise DatasetError(data, None, None, "no training samples")
@@ -119,6 +114,13 @@ def load_training_data(
         image_size=size,
         load_seconds=time.perf_counter() - t0,
     )
+
+
+def load_extra_demos(path: str | Path, data: str | Path) -> list[Demo]:
+    """Every demo of a §3 file joining D (DAgger's aggregate); its action_scale must be D's."""
+    demos, meta = load_demos(path)
+    _check_scale(path, meta.action_scale, np.asarray(read_meta(data).action_scale, dtype=np.float64))
+    return demos
 
 
 def _check_scale(path, other, scale) -> None:

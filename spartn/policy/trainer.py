@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from spartn.data import Demo
-from spartn.policy.data import MixedSampler, SampleSet, TrainingData, load_training_data
+from spartn.policy.data import MixedSampler, SampleSet, TrainingData, load_extra_demos, load_training_data
 from spartn.policy.losses import POSE_LOSSES, bc_loss
 from spartn.policy.model import ENCODERS, BCPolicy, PolicyConfig
 
@@ -229,12 +229,11 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
     device = torch.device(cfg.device or "cpu")
     if data is None:
         extras: list[Demo] = []
-        if cfg.extra is not None:
-            from spartn.data import load_demos
-
-            extras += load_demos(cfg.extra)[0]
-        if extra is not None:
-            extras += list(load_demos(extra)[0]) if isinstance(extra, str | Path) else list(extra)
+        for source in (cfg.extra, extra):
+            if isinstance(source, str | Path):
+                extras += load_extra_demos(source, cfg.data)
+            elif source is not None:
+                extras += list(source)
         data = load_training_data(cfg.data, cfg.aug, extras or None)
 
     with _torch_settings(cfg.threads):

@@ -80,3 +80,12 @@ def test_mismatched_image_size_is_rejected(tmp_path, demos_file):
     aug = write_synthetic(tmp_path / "aug.hdf5", n_demos=1, steps=3, size=48)
     with pytest.raises(DatasetError, match="image size"):
         load_training_data(demos_file, aug)
+
+
+def test_extra_file_joins_and_must_share_action_scale(tmp_path, demos_file):
+    extra = write_synthetic(tmp_path / "extra.hdf5", n_demos=2, steps=5, seed=6, valid_fraction=0.0)
+    assert len(load_training_data(demos_file, extra=extra).original) == 24 + 10
+    meta = DatasetMeta(camera=camera(), gripper_mask=np.zeros((32, 32), bool), action_scale=np.full(7, 0.5))
+    bad = write_demos(tmp_path / "bad.hdf5", synthetic_demos(1, 3, seed=2), meta)
+    with pytest.raises(DatasetError, match="action_scale"):
+        load_training_data(demos_file, extra=bad)

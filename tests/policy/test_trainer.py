@@ -11,7 +11,7 @@ import torch
 from spartn.policy import Policy, TrainConfig, train
 from spartn.policy.data import load_training_data
 from spartn.policy.trainer import build_policy, validation_loss
-from tests.policy.synthetic import SMALL_NET, write_synthetic
+from tests.policy.synthetic import SMALL_NET, synthetic_demos, write_synthetic
 
 
 def _config(data, out, **kw) -> TrainConfig:
@@ -98,3 +98,11 @@ def test_bad_config_is_rejected(demos_file):
         TrainConfig(data=demos_file, encoder="vit")
     with pytest.raises(ValueError, match="loss"):
         TrainConfig(data=demos_file, loss="l2")
+
+
+def test_extra_demos_in_memory_or_from_a_file(tmp_path, demos_file):
+    extra_file = write_synthetic(tmp_path / "extra.hdf5", n_demos=2, steps=5, seed=6, valid_fraction=0.0)
+    train(_config(demos_file, tmp_path / "f", steps=2, extra=extra_file))
+    train(_config(demos_file, tmp_path / "m", steps=2), extra=synthetic_demos(3, 4, seed=1))
+    counts = [json.loads((tmp_path / r / "config.json").read_text())["data"]["original_samples"] for r in "fm"]
+    assert counts == [24 + 10, 24 + 12]
