@@ -1,0 +1,307 @@
+"""Closed-loop evaluation (paper §4, Table 1): roll a policy π(a | I, T_world_ee) out in the bundled benchmark.
+
+The output of Algorithm 1 (a trained policy) is judged here. Every trial's scene seed is derived from
+(seed, object name, trial index) only, so every method is scored on the very same scenes. Also the DAgger
+primitive :func:`rollout_episode`, which can relabel every visited state with the expert.
+
+A *policy* is any object with ``act(image uint8 (H, W, 3), T_world_ee (4, 4)) -> (7,)`` normalised action
+(DESIGN §2) and optionally ``reset()``. ``"expert"`` and ``"random"`` are built in; any other string is a
+checkpoint path loaded with ``spartn.policy.Policy.load``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from spartn.sim.objects import ObjectSpec, resolve_objects
+
+
+@dataclass
+class EpisodeRecord:
+    """One closed-loop episode over N steps: what the policy saw and did, and (optionally) the expert's labels.
+
+    ``images`` (N, H, W, 3) uint8, ``T_world_ee`` (N, 4, 4), ``actions`` (N, 7) the policy's normalised
+    actions, ``expert_actions`` (N, 7) or None, ``gripper_qpos`` (N, 2).
+    """
+
+    images: np.ndarray
+    T_world_ee: np.ndarray
+    actions: np.ndarray
+    expert_actions: np.ndarray | None
+    gripper_qpos: np.ndarray
+    success: bool
+    steps: int
+    object: str | None = None
+    seed: int | None = None
+    scene: dict = field(default_factory=dict)
+
+
+class RandomPolicy:
+    """Uniform random normalised actions in [−1, 1]⁷ (the benchmark's lower bound)."""
+
+    def __init__(self, seed: int = 0):
+        self.seed = seed
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self, seed: int | None = None) -> None:
+        self.rng = np.random.default_rng(self.seed if seed is None else seed)
+
+    def act(self, image: np.ndarray, T_world_ee: np.ndarray) -> np.ndarray:
+        return self.rng.uniform(-1.0, 1.0, 7)
+
+
+class ExpertPolicy:
+    """The scripted expert as a policy; it reads the simulator state, so it is bound to the scene it acts in."""
+
+    def __init__(self):
+        from spartn.sim.expert import Expert
+
+        self.expert = Expert()
+        self.scene = None
+
+    def bind_scene(self, scene) -> None:
+        self.scene = scene
+
+    def reset(self, seed: int | None = None) -> None:
+        self.expert.reset()
+
+    def act(self, image: np.ndarray, T_world_ee: np.ndarray) -> np.ndarray:
+        if self.scene is None:
+            raise RuntimeError("ExpertPolicy.act needs bind_scene(scene) first")
+        return self.expert.act(self.scene)
+
+
+def make_policy(policy):
+    """``"expert"`` / ``"random"`` / a checkpoint path → a policy object; objects pass through unchanged."""
+    if not isinstance(policy, str | Path):
+        return policy
+    if str(policy) == "expert":
+        return ExpertPolicy()
+    if str(policy) == "random":
+        return RandomPolicy()
+    path = Path(policy)
+    if not path.exists():
+        raise FileNotFoundError(2, "no such policy checkpoint", str(path))
+    from spartn.policy import Policy  # lazy: the policy stage comes after sim/eval in Algorithm 1
+
+    return Policy.load(str(path))
+
+
+def _reset_policy(policy, seed: int) -> None:
+    reset = getattr(policy, "reset", None)
+    if reset is None:
+        return
+    try:
+        reset(seed=seed)
+    except TypeError:
+        reset()
+
+
+def rollout_episode(scene, policy, max_steps: int = 40, expert=None, record_images: bool = True) -> EpisodeRecord:
+    """Run ``policy`` from the scene's current (freshly reset) state until it grasps or ``max_steps`` pass.
+
+    Args:
+        scene: a reset :class:`spartn.sim.scene.GraspScene`.
+        policy: ``act(image, T_world_ee) -> (7,)``; bound to the scene first if it has ``bind_scene``.
+        max_steps: episode cap (DESIGN §5: 40, twice the expert's ~20).
+        expert: optional :class:`spartn.sim.expert.Expert`; its action at every visited state is recorded
+            in ``expert_actions`` (DAgger's relabelling).
+        record_images: keep the images (False saves memory in plain evaluation).
+    Returns:
+        :class:`EpisodeRecord`.
+    """
+    if hasattr(policy, "bind_scene"):
+        policy.bind_scene(scene)
+    if expert is not None:
+        expert.reset()
+    H, W = scene.config.height, scene.config.width
+    images, poses, actions, labels, qpos = [], [], [], [], []
+    done = False
+    while not done and len(actions) < max_steps:
+        image, T_world_ee = scene.observe()
+        if expert is not None:
+            labels.append(expert.act(scene))
+        action = np.asarray(policy.act(image, T_world_ee), dtype=np.float64).reshape(7)
+        if record_images:
+            images.append(image)
+        poses.append(T_world_ee)
+        actions.append(action)
+        qpos.append(scene.gripper_qpos())
+        done = scene.step(action)
+    n = len(actions)
+    return EpisodeRecord(
+        images=np.stack(images) if images else np.zeros((0, H, W, 3), np.uint8),
+        T_world_ee=np.stack(poses) if poses else np.zeros((0, 4, 4)),
+        actions=np.stack(actions) if actions else np.zeros((0, 7)),
+        expert_actions=np.stack(labels) if expert is not None and labels else None,
+        gripper_qpos=np.stack(qpos) if qpos else np.zeros((0, 2)),
+        success=bool(scene.success),
+        steps=n,
+        object=scene.obj.name if scene.obj is not None else None,
+        seed=scene.seed,
+        scene=scene.scene_attrs(),
+    )
+
+
+def trial_seed(seed: int, object_name: str, trial: int) -> int:
+    """The scene seed of one trial: a function of (seed, object name, trial) only, identical for every method."""
+    return int(np.random.SeedSequence([int(seed), zlib.crc32(object_name.encode()), int(trial)]).generate_state(1)[0])
+
+
+def write_video(path: Path, frames: np.ndarray, fps: int = 5, upscale: int = 3) -> Path:
+    """(N, H, W, 3) uint8 → mp4 (nearest-neighbour upscaled so 96² frames are watchable)."""
+    import imageio.v2 as imageio
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    big = np.repeat(np.repeat(frames, upscale, axis=1), upscale, axis=2)
+    tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}.mp4")
+    with imageio.get_writer(tmp, fps=fps, codec="libx264", macro_block_size=1, quality=8) as w:
+        for f in big:
+            w.append_data(f)
+        for _ in range(fps):  # hold the last frame a second
+            w.append_data(big[-1])
+    os.replace(tmp, path)
+    return path
+
+
+# ---------------------------------------------------------------------- evaluation jobs
+_WORKER: dict = {}
+
+
+def _worker_init(policy_spec, config_dict: dict | None) -> None:
+    from spartn.sim.scene import GraspScene, SceneConfig
+
+    _WORKER["scene"] = GraspScene(SceneConfig.from_dict(config_dict))
+    _WORKER["policy"] = make_policy(policy_spec)
+
+
+def _run_trial(job: tuple) -> dict:
+    obj_dict, t, scene_seed, video, max_steps = job
+    scene, policy = _WORKER["scene"], _WORKER["policy"]
+    scene.reset(ObjectSpec.from_dict(obj_dict), scene_seed)
+    _reset_policy(policy, scene_seed)
+    rec = rollout_episode(scene, policy, max_steps=max_steps, record_images=video)
+    out = {"object": obj_dict["name"], "trial": t, "seed": scene_seed, "success": rec.success, "steps": rec.steps}
+    if video:
+        frames = list(rec.images)
+        final, _ = scene.observe()
+        frames.append(final)
+        out["frames"] = np.stack(frames)
+    return out
+
+
+def evaluate(policy, objects, trials: int, seed: int, out_dir, videos: int = 0, workers: int = 1,
+             quiet: bool = False, config=None, max_steps: int | None = None) -> dict:
+    """Evaluate ``policy`` on ``trials`` trials per object; write ``out_dir/results.json`` (+ videos).
+
+    Args:
+        policy: ``"expert"``, ``"random"``, a checkpoint path, or a policy object (workers must be 1 then,
+            unless it pickles).
+        objects: an ``--objects`` spec or a list of :class:`ObjectSpec`.
+        trials: trials per object.
+        seed: evaluation seed; trial scene seeds come from (seed, object, trial).
+        out_dir: output folder (``results.json``, ``videos/*.mp4``).
+        videos: number of rollouts (the first ``videos`` trials in order) saved as mp4.
+        workers: processes.
+        config: :class:`spartn.sim.scene.SceneConfig` (default: the benchmark's).
+    Returns:
+        the results dict: ``success_rate`` (0–1), ``stderr``, ``per_object`` {name: rate},
+        ``trials`` [{object, trial, seed, success, steps}], ``policy``, ``objects``, ``seed``, ``n_trials``.
+    """
+    from spartn.sim.collect import progress
+    from spartn.sim.scene import SceneConfig
+
+    if trials <= 0:
+        raise ValueError(f"trials must be positive, got {trials}")
+    objs = objects if (isinstance(objects, list) and objects and isinstance(objects[0], ObjectSpec)) \
+        else resolve_objects(objects)
+    cfg = config or SceneConfig()
+    steps_cap = int(max_steps or cfg.max_steps)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    jobs = []
+    for obj in objs:
+        for t in range(trials):
+            jobs.append((obj.to_dict(), t, trial_seed(seed, obj.name, t), len(jobs) < videos, steps_cap))
+    policy_spec = policy if isinstance(policy, str | Path) else None
+    results = []
+    with progress(len(jobs), "eval", quiet) as bar:
+        task = bar.add_task("eval", total=len(jobs))
+        if workers <= 1 or policy_spec is None:
+            from spartn.sim.scene import GraspScene
+
+            _WORKER["scene"] = GraspScene(cfg)
+            _WORKER["policy"] = make_policy(policy)
+            try:
+                for job in jobs:
+                    results.append(_run_trial(job))
+                    bar.update(task, advance=1)
+            finally:
+                _WORKER.pop("scene").close()
+                _WORKER.pop("policy", None)
+        else:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
+
+            with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_worker_init,
+                                     initargs=(str(policy_spec), cfg.to_dict())) as pool:
+                for r in pool.map(_run_trial, jobs, chunksize=1):
+                    results.append(r)
+                    bar.update(task, advance=1)
+    video_paths = []
+    for r in results:
+        frames = r.pop("frames", None)
+        if frames is not None:
+            name = f"{r['object']}_trial{r['trial']}_{'ok' if r['success'] else 'fail'}.mp4"
+            video_paths.append(str(write_video(out_dir / "videos" / name, frames)))
+    summary = summarize(results)
+    summary.update({
+        "policy": str(policy_spec) if policy_spec is not None else type(policy).__name__,
+        "objects": objects if isinstance(objects, str) else [o.name for o in objs],
+        "seed": int(seed),
+        "n_trials": trials,
+        "videos": video_paths,
+    })
+    path = out_dir / "results.json"
+    tmp = path.with_name(f".results.json.tmp-{os.getpid()}")
+    tmp.write_text(json.dumps(summary, indent=2))
+    os.replace(tmp, path)
+    return summary
+
+
+def summarize(trials: list[dict]) -> dict:
+    """Success statistics of trial records: overall rate, its standard error, and the per-object rates."""
+    success = np.array([bool(t["success"]) for t in trials], dtype=float)
+    per_object: dict[str, list[float]] = {}
+    for t in trials:
+        per_object.setdefault(t["object"], []).append(float(t["success"]))
+    n = len(success)
+    rate = float(success.mean()) if n else 0.0
+    return {
+        "success_rate": rate,
+        "stderr": float(np.sqrt(rate * (1 - rate) / n)) if n else 0.0,
+        "per_object": {k: float(np.mean(v)) for k, v in per_object.items()},
+        "trials": [{k: t[k] for k in ("object", "trial", "seed", "success", "steps")} for t in trials],
+    }
+
+
+def results_table(results: dict, title: str = "evaluation"):
+    """A rich table: one row per object plus the total."""
+    from rich.table import Table
+
+    table = Table(title=title)
+    table.add_column("object")
+    table.add_column("success", justify="right")
+    counts: dict[str, int] = {}
+    for t in results["trials"]:
+        counts[t["object"]] = counts.get(t["object"], 0) + 1
+    for name, rate in results["per_object"].items():
+        table.add_row(name, f"{100 * rate:.0f}% of {counts.get(name, 0)}")
+    table.add_row("[bold]all", f"[bold]{100 * results['success_rate']:.1f}% ± {100 * results['stderr']:.1f}")
+    return table

@@ -1,0 +1,91 @@
+"""Procedural textures of the bundled scene (DESIGN §5): the table and floor a radiance field is fitted to.
+
+A NeRF (Alg. 1 line 7) and COLMAP (App. C.2) need texture to lock onto; a plain white table gives neither
+photometric gradients nor features. The textures are made from a fixed seed, written once (atomically) into the
+cache directory, and are the same bytes on every machine.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+TEXTURE_SIZE = 512
+TEXTURE_VERSION = 2
+
+
+def cache_dir() -> Path:
+    """``$SPARTN_CACHE`` or ``~/.cache/spartn``: grasp candidates and textures live here."""
+    root = os.environ.get("SPARTN_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "spartn")
+    path = Path(root)
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def _value_noise(rng: np.random.Generator, size: int, cells: int) -> np.ndarray:
+    """Smooth periodic noise in [0, 1], (size, size): bilinear interpolation of a random ``cells``² lattice."""
+    lattice = rng.random((cells, cells))
+    x = np.arange(size) * cells / size
+    i0 = np.floor(x).astype(int)
+    f = x - i0
+    f = f * f * (3 - 2 * f)
+    i1 = (i0 + 1) % cells
+    rows = lattice[i0] * (1 - f)[:, None] + lattice[i1] * f[:, None]
+    return rows[:, i0] * (1 - f)[None, :] + rows[:, i1] * f[None, :]
+
+
+def _fractal(rng: np.random.Generator, size: int, octaves=(8, 16, 32, 64, 128)) -> np.ndarray:
+    total = sum(_value_noise(rng, size, c) / (k + 1) for k, c in enumerate(octaves))
+    total -= total.min()
+    return total / max(total.max(), 1e-9)
+
+
+def _stamp_shapes(rng: np.random.Generator, img: np.ndarray, n: int, rmin: float, rmax: float) -> None:
+    """Paint ``n`` random coloured discs and rectangles (corners and blobs for COLMAP's SIFT)."""
+    size = img.shape[0]
+    yy, xx = np.mgrid[0:size, 0:size]
+    for _ in range(n):
+        cx, cy = rng.uniform(0, size, 2)
+        r = rng.uniform(rmin, rmax) * size
+        colour = rng.uniform(0.05, 0.95, 3)
+        dx = (xx - cx + size / 2) % size - size / 2
+        dy = (yy - cy + size / 2) % size - size / 2
+        inside = (dx**2 + dy**2 < r**2) if rng.random() < 0.5 else ((np.abs(dx) < r) & (np.abs(dy) < 0.6 * r))
+        img[inside] = 0.35 * img[inside] + 0.65 * colour
+
+
+def table_texture(size: int = TEXTURE_SIZE) -> np.ndarray:
+    """(size, size, 3) uint8: wood-like grain plus coloured shapes."""
+    rng = np.random.default_rng(1234)
+    grain = _fractal(rng, size)
+    stripes = 0.5 + 0.5 * np.sin(np.arange(size)[None, :] * 2 * np.pi * 64 / size + 8 * grain)
+    base = np.array([0.62, 0.45, 0.30]) * (0.6 + 0.4 * stripes[..., None]) * (0.75 + 0.25 * grain[..., None])
+    img = base.copy()
+    _stamp_shapes(rng, img, 420, 0.004, 0.02)
+    return (np.clip(img, 0, 1) * 255).astype(np.uint8)
+
+
+def floor_texture(size: int = TEXTURE_SIZE) -> np.ndarray:
+    """(size, size, 3) uint8: grey tiles with noise and a few coloured marks."""
+    rng = np.random.default_rng(4321)
+    noise = _fractal(rng, size)
+    yy, xx = np.mgrid[0:size, 0:size]
+    tiles = ((xx // (size // 8) + yy // (size // 8)) % 2).astype(float)
+    img = (0.35 + 0.2 * tiles + 0.25 * noise)[..., None] * np.array([0.8, 0.85, 0.9])
+    _stamp_shapes(rng, img, 200, 0.005, 0.025)
+    return (np.clip(img, 0, 1) * 255).astype(np.uint8)
+
+
+def texture_path(name: str) -> Path:
+    """Path of the cached PNG ``name`` (``table`` or ``floor``), written atomically on first use."""
+    import imageio.v3 as iio
+
+    path = cache_dir() / f"texture_{name}_v{TEXTURE_VERSION}.png"
+    if not path.exists():
+        img = {"table": table_texture, "floor": floor_texture}[name]()
+        tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}.png")
+        iio.imwrite(tmp, img)
+        os.replace(tmp, path)
+    return path

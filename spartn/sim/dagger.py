@@ -1,0 +1,178 @@
+"""DAgger, the paper's online baseline (Table 1): an interactive alternative to Algorithm 1's offline D̃.
+
+Round 0 trains BC on the expert demos D (Alg. 1 line 19 with D̃ = ∅). Each later round rolls the current
+policy out in the benchmark, asks the expert to re-plan from every visited state (the relabel), adds those
+(state, expert action) pairs to the aggregate D_dagger, and retrains BC on D ∪ D_dagger from scratch
+(Ross et al. 2011, with β = 0: the policy alone drives after round 0). Layout of ``out/``::
+
+    round_0/checkpoint.pt            BC on D
+    round_<r>/dagger.hdf5            the aggregate D_dagger after r rounds (DESIGN §3 file)
+    round_<r>/checkpoint.pt          BC on D ∪ D_dagger
+    checkpoint.pt                    a copy of the last round's policy
+    summary.json                     per-round rollout success and sample counts
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from spartn.data import DatasetMeta, Demo, read_meta, write_demos
+from spartn.geometry import clip_action
+
+
+@dataclass
+class DaggerConfig:
+    """One DAgger run: the BC recipe (as :class:`spartn.policy.TrainConfig`) plus the rollout schedule."""
+
+    data: str | Path
+    out: str | Path = "runs/dagger"
+    objects: str | list[str] = "train"
+    rounds: int = 2
+    episodes_per_round: int = 10
+    steps: int = 2000
+    encoder: str = "conv"
+    loss: str = "mse"
+    batch: int = 64
+    lr: float = 5e-4
+    seed: int = 0
+    max_steps: int = 40
+    #: start from this BC checkpoint instead of training round 0.
+    init_policy: str | Path | None = None
+    quiet: bool = False
+
+    def to_dict(self) -> dict:
+        return {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(self).items()}
+
+
+def episode_seeds(seed: int, round_index: int, n: int) -> np.ndarray:
+    """(n,) scene seeds of one round's rollouts, from ``default_rng([seed, round])`` (disjoint per round)."""
+    return np.random.default_rng([int(seed), int(round_index), 0xDA66E2]).integers(0, 2**31 - 1, size=n)
+
+
+def relabelled_demo(record, name: str, object_name: str | None = None) -> Demo | None:
+    """An :class:`EpisodeRecord` → a :class:`Demo` of the states the policy visited and the expert's labels.
+
+    Each visited state (image, T_world_ee) is paired with the expert's re-planned action from that state,
+    clipped to [−1, 1]. Returns None for an episode with no labelled state.
+    """
+    labels = np.asarray(record.expert_actions, dtype=np.float64)
+    n = min(len(labels), len(record.images))
+    if n == 0:
+        return None
+    actions, _ = clip_action(labels[:n])
+    return Demo(
+        name=name,
+        images=np.asarray(record.images[:n], dtype=np.uint8),
+        T_world_ee=np.asarray(record.T_world_ee[:n], dtype=np.float64),
+        actions=actions,
+        object=object_name,
+        success=bool(record.success),
+        attrs={"dagger_policy_actions": np.asarray(record.actions[:n], dtype=float).tolist()},
+    )
+
+
+def collect_relabels(policy, objects, seeds, scene_config=None, start_index: int = 0, max_steps: int = 40,
+                     quiet: bool = True) -> tuple[list[Demo], list[bool]]:
+    """Roll ``policy`` out once per seed (object ``objects[i % len]``) and relabel with the expert.
+
+    Returns (relabelled demos named ``demo_<start_index + i>``, per-episode success of the policy).
+    """
+    from rich.progress import track
+
+    from spartn.eval.rollout import rollout_episode
+    from spartn.sim.expert import Expert
+    from spartn.sim.scene import GraspScene
+
+    demos, success = [], []
+    scene = GraspScene(scene_config)
+    try:
+        items = list(enumerate(seeds))
+        for i, s in track(items, description="dagger rollouts", disable=quiet or not _tty()):
+            obj = objects[i % len(objects)]
+            scene.reset(obj, int(s))
+            if hasattr(policy, "reset"):
+                policy.reset()
+            record = rollout_episode(scene, policy, max_steps=max_steps, expert=Expert())
+            success.append(bool(record.success))
+            demo = relabelled_demo(record, f"demo_{start_index + i}", obj.name)
+            if demo is not None:
+                demo.attrs["scene"] = scene.scene_attrs()
+                demos.append(demo)
+    finally:
+        scene.close()
+    return demos, success
+
+
+def _tty() -> bool:
+    import sys
+
+    return sys.stderr.isatty()
+
+
+def _scene_config(meta: DatasetMeta):
+    from spartn.sim.scene import SceneConfig
+
+    env = meta.env_args or {}
+    cfg = SceneConfig.from_dict(env.get("scene_config", env.get("scene", env)))
+    cfg.height, cfg.width = int(meta.camera.height), int(meta.camera.width)
+    return cfg
+
+
+def dagger(config: DaggerConfig) -> dict:
+    """Run DAgger; returns the summary (also written to ``out/summary.json``) with the final checkpoint path."""
+    from spartn.policy import Policy, TrainConfig, train
+    from spartn.sim.objects import resolve_objects
+
+    cfg = config
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    meta = read_meta(cfg.data)
+    objects = resolve_objects(cfg.objects)
+    scene_config = _scene_config(meta)
+
+    def bc(round_dir: Path, extra) -> Path:
+        tc = TrainConfig(data=cfg.data, out=round_dir, encoder=cfg.encoder, loss=cfg.loss, steps=cfg.steps,
+                         batch=cfg.batch, lr=cfg.lr, seed=cfg.seed, quiet=cfg.quiet, extra=extra,
+                         ckpt_every=max(cfg.steps, 1))
+        return train(tc)
+
+    rounds = []
+    if cfg.init_policy is not None:
+        ckpt = Path(cfg.init_policy)
+        ckpt = ckpt / "checkpoint.pt" if ckpt.is_dir() else ckpt
+    else:
+        ckpt = bc(out / "round_0", None)
+    rounds.append({"round": 0, "checkpoint": str(ckpt), "dagger_samples": 0, "rollout_success": None})
+    aggregate: list[Demo] = []
+    for r in range(1, cfg.rounds + 1):
+        policy = Policy.load(ckpt)
+        seeds = episode_seeds(cfg.seed, r, cfg.episodes_per_round)
+        demos, success = collect_relabels(policy, objects, seeds, scene_config, start_index=len(aggregate),
+                                          max_steps=cfg.max_steps, quiet=cfg.quiet)
+        aggregate += demos
+        round_dir = out / f"round_{r}"
+        round_dir.mkdir(parents=True, exist_ok=True)
+        dmeta = DatasetMeta(camera=meta.camera, gripper_mask=meta.gripper_mask, action_scale=meta.action_scale,
+                            env_args=meta.env_args, attrs={"dagger_round": r, "dagger_seed": cfg.seed,
+                                                           "source": str(cfg.data)})
+        # Every aggregated demo trains (D's own /mask/valid stays the validation split).
+        agg_path = write_demos(round_dir / "dagger.hdf5", aggregate, dmeta, valid_fraction=0.0)
+        ckpt = bc(round_dir, agg_path)
+        rounds.append({"round": r, "checkpoint": str(ckpt), "dagger_samples": int(sum(len(d) for d in aggregate)),
+                       "rollout_success": float(np.mean(success)) if success else None,
+                       "episodes": len(success)})
+    final = out / "checkpoint.pt"
+    tmp = final.with_name(f"checkpoint.pt.tmp-{os.getpid()}")
+    shutil.copyfile(ckpt, tmp)
+    os.replace(tmp, final)
+    summary = {"config": cfg.to_dict(), "rounds": rounds, "checkpoint": str(final)}
+    tmp = out / f"summary.json.tmp-{os.getpid()}"
+    tmp.write_text(json.dumps(summary, indent=2))
+    os.replace(tmp, out / "summary.json")
+    return summary

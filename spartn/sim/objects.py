@@ -1,0 +1,213 @@
+"""Object sets of the bundled benchmark (DESIGN §5): what is grasped in every demonstration τ of Algorithm 1.
+
+* ``train``        — ``pybullet_data/random_urdfs/000``–``899`` (procedural blobs, the paper's training objects),
+* ``heldout-id``   — ``random_urdfs/900``–``999`` (held-out, same distribution: the paper's ShapeNet column),
+* ``heldout-ood``  — named everyday objects of ``pybullet_data`` (duck, teddy, mug, …), scaled to fit the 8 cm
+  gripper (the paper's YCB column),
+* any user URDF / OBJ path or glob (``"my/objs/*.obj"``), comma-separated lists of all of the above.
+
+Nothing is downloaded: every object ships inside the ``pybullet`` wheel.
+"""
+
+from __future__ import annotations
+
+import glob
+import os
+import xml.etree.ElementTree as ET
+from dataclasses import asdict, dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import pybullet_data
+
+#: Largest bounding-box side a held-out OOD / user object is scaled to (the Panda opens 8 cm).
+FIT_EXTENT = 0.065
+
+#: The named everyday objects of pybullet_data: (name, path relative to pybullet_data, largest side in metres).
+OOD_OBJECTS: tuple[tuple[str, str, float], ...] = (
+    ("duck", "duck_vhacd.urdf", 0.065),
+    ("teddy", "teddy_vhacd.urdf", 0.065),
+    ("mug", "objects/mug.urdf", 0.07),
+    ("soccerball", "soccerball.urdf", 0.05),
+    ("lego", "lego/lego.urdf", 0.05),
+    ("jenga", "jenga/jenga.urdf", 0.075),
+    ("torus", "torus/torus_textured.obj", 0.06),
+    ("cube", "cube.urdf", 0.045),
+    ("sphere", "sphere2.urdf", 0.05),
+    ("toy_cube", "toys/cube.obj", 0.045),
+    ("toy_cylinder", "toys/cylinder.obj", 0.055),
+    ("toy_prism", "toys/prism.obj", 0.055),
+    ("bunny", "bunny.obj", 0.065),
+)
+
+
+class ObjectSetError(ValueError):
+    """An ``--objects`` spec names nothing that exists."""
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """One graspable object.
+
+    ``path`` is a URDF or OBJ file; ``scale`` the global scaling applied when loading it (URDF ``globalScaling``,
+    OBJ ``meshScale``); ``name`` is what the dataset stores as the demo's ``object`` attribute.
+    """
+
+    name: str
+    path: str
+    scale: float = 1.0
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> ObjectSpec:
+        return cls(name=str(d["name"]), path=str(d["path"]), scale=float(d["scale"]))
+
+    @property
+    def is_urdf(self) -> bool:
+        return self.path.lower().endswith(".urdf")
+
+
+def data_path() -> Path:
+    return Path(pybullet_data.getDataPath())
+
+
+@dataclass(frozen=True)
+class ObjectGeometry:
+    """The first visual mesh of an object at scale 1: file, per-axis scale (3,), frame xyz (3,) and rpy (3,), rgba."""
+
+    mesh_file: str
+    mesh_scale: tuple[float, float, float]
+    xyz: tuple[float, float, float]
+    rpy: tuple[float, float, float]
+    rgba: tuple[float, float, float, float] | None
+
+
+def _floats(text: str | None, default: str) -> tuple[float, ...]:
+    return tuple(float(s) for s in (text or default).split())
+
+
+@lru_cache(maxsize=2048)
+def object_geometry(path: str) -> ObjectGeometry:
+    """Parse the first ``<visual><geometry><mesh>`` of a URDF (or take an OBJ as is).
+
+    The benchmark builds every object from this one mesh: visual = the mesh with its material, collision = its
+    convex hull (what PyBullet does for a dynamic mesh anyway), so the expert plans on exactly the physics shape.
+    """
+    if not path.lower().endswith(".urdf"):
+        return ObjectGeometry(path, (1.0, 1.0, 1.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), None)
+    try:
+        root = ET.parse(path).getroot()
+    except (OSError, ET.ParseError) as err:
+        raise ObjectSetError(f"{path}: cannot parse URDF ({err})") from None
+    for el in root.iter("visual"):
+        mesh = el.find("geometry/mesh")
+        if mesh is None:
+            continue
+        origin = el.find("origin")
+        color = el.find("material/color")
+        return ObjectGeometry(
+            mesh_file=str(Path(path).parent / mesh.get("filename")),
+            mesh_scale=_floats(mesh.get("scale"), "1 1 1"),
+            xyz=_floats(origin.get("xyz") if origin is not None else None, "0 0 0"),
+            rpy=_floats(origin.get("rpy") if origin is not None else None, "0 0 0"),
+            rgba=_floats(color.get("rgba"), "1 1 1 1") if color is not None else None,
+        )
+    raise ObjectSetError(f"{path}: no visual mesh (only mesh-based URDFs are supported)")
+
+
+@lru_cache(maxsize=2048)
+def _mesh_vertices(path: str) -> np.ndarray:
+    """Vertices (V, 3) of the object's mesh at scale 1 in its URDF link frame (mesh scale, rpy, xyz applied)."""
+    import trimesh
+    from scipy.spatial.transform import Rotation
+
+    geo = object_geometry(path)
+    try:
+        mesh = trimesh.load(geo.mesh_file, force="mesh", process=False)
+    except (OSError, ValueError) as err:
+        raise ObjectSetError(f"{geo.mesh_file}: cannot load mesh ({err})") from None
+    v = np.asarray(mesh.vertices, dtype=np.float64) * np.asarray(geo.mesh_scale)
+    if len(v) < 4 or not np.all(np.isfinite(v)):
+        raise ObjectSetError(f"{geo.mesh_file}: empty or non-finite mesh")
+    return Rotation.from_euler("xyz", geo.rpy).apply(v) + np.asarray(geo.xyz)
+
+
+#: random_urdfs whose mesh is broken in pybullet_data (168.obj has only NaN vertices): left out of the sets.
+BROKEN_RANDOM_URDFS = frozenset({168})
+
+#: random_urdfs are procedural blobs up to 9 × 9 × 21 cm (typically 3.3 × 9.2 × 12 cm), wider than the 8 cm
+#: Panda opening across their middle side; they are scaled (never enlarged) so the middle side is ≤ 6 cm and
+#: the longest ≤ 12 cm: lying on the table, every one can be grasped from above across its middle side.
+RANDOM_MAX_MID, RANDOM_MAX_LONG = 0.06, 0.12
+
+
+def random_urdf(i: int) -> ObjectSpec:
+    path = str(data_path() / "random_urdfs" / f"{i:03d}" / f"{i:03d}.urdf")
+    v = _mesh_vertices(path)
+    extent = np.sort(v.max(0) - v.min(0))
+    scale = min(1.0, RANDOM_MAX_MID / extent[1], RANDOM_MAX_LONG / extent[2])
+    return ObjectSpec(name=f"random_{i:03d}", path=path, scale=round(float(scale), 6))
+
+
+def random_set(start: int, stop: int) -> list[ObjectSpec]:
+    return [random_urdf(i) for i in range(start, stop) if i not in BROKEN_RANDOM_URDFS]
+
+
+def fitted(name: str, path: str, extent: float = FIT_EXTENT) -> ObjectSpec:
+    """An :class:`ObjectSpec` whose largest bounding-box side is ``extent`` metres (fits the 8 cm gripper)."""
+    v = _mesh_vertices(path)
+    size = float(np.max(v.max(0) - v.min(0)))
+    if size <= 0:
+        raise ObjectSetError(f"{path}: degenerate mesh")
+    return ObjectSpec(name=name, path=path, scale=round(extent / size, 6))
+
+
+def _expand(token: str) -> list[ObjectSpec]:
+    token = token.strip()
+    if token == "train":
+        return random_set(0, 900)
+    if token == "heldout-id":
+        return random_set(900, 1000)
+    if token == "heldout-ood":
+        return [fitted(n, str(data_path() / rel), ext) for n, rel, ext in OOD_OBJECTS]
+    names = {n: (rel, ext) for n, rel, ext in OOD_OBJECTS}
+    if token in names:
+        rel, ext = names[token]
+        return [fitted(token, str(data_path() / rel), ext)]
+    if token.startswith("random_") and token[7:].isdigit():
+        return [random_urdf(int(token[7:]))]
+    paths = sorted(glob.glob(os.path.expanduser(token))) if any(c in token for c in "*?[") else [token]
+    paths = [p for p in paths if os.path.isfile(p) and p.lower().endswith((".urdf", ".obj"))]
+    if not paths:
+        raise ObjectSetError(
+            f"--objects {token!r}: not a set (train, heldout-id, heldout-ood), a known object name, "
+            "nor an existing .urdf/.obj file or glob"
+        )
+    return [fitted(Path(p).stem, os.path.abspath(p)) for p in paths]
+
+
+def resolve_objects(spec: str | list[str]) -> list[ObjectSpec]:
+    """Turn an ``--objects`` spec into object specs, in a fixed order (duplicates dropped).
+
+    Args:
+        spec: ``"train"``, ``"heldout-id"``, ``"heldout-ood"``, an OOD object name (``"duck"``), ``random_042``,
+            a URDF/OBJ path or glob, or a comma-separated string / list of these.
+    Returns:
+        list[ObjectSpec]. Raises :class:`ObjectSetError` (a ``ValueError``) when a token matches nothing.
+    """
+    tokens = spec.split(",") if isinstance(spec, str) else [t for s in spec for t in str(s).split(",")]
+    out: list[ObjectSpec] = []
+    seen: set[str] = set()
+    for token in tokens:
+        if not token.strip():
+            continue
+        for obj in _expand(token):
+            if obj.name not in seen:
+                seen.add(obj.name)
+                out.append(obj)
+    if not out:
+        raise ObjectSetError(f"--objects {spec!r} is empty")
+    return out
