@@ -116,6 +116,115 @@ def export_transforms(
 
 # ------------------------------------------------------------------------------- sim + eval (issue 3)
 # --- sim commands ---
+def _objects_or_fail(spec: str):
+    from spartn.sim.objects import ObjectSetError, resolve_objects
+
+    try:
+        return resolve_objects(spec)
+    except ObjectSetError as err:
+        raise SpartnInputError(str(err)) from None
+
+
+@app.command()
+def collect(
+    objects: Annotated[str, typer.Option(help="train | heldout-id | heldout-ood | object names | URDF/OBJ paths or globs (comma-separated).")] = "train",
+    episodes: Annotated[int, typer.Option(min=1, help="Number of demonstrations (failed ones are kept, flagged).")] = 10,
+    seed: Annotated[int, typer.Option(help="Collection seed: demo i depends only on (seed, i).")] = 0,
+    out: Annotated[Path, typer.Option(help="Output DESIGN §3 HDF5 file.")] = Path("demos.hdf5"),
+    dart: Annotated[bool, typer.Option("--dart/--no-dart", help="DART noise at steps 5-13 (labels stay the expert's).")] = False,
+    workers: Annotated[int, typer.Option(min=1, help="Worker processes (output does not depend on it).")] = 1,
+    depth: Annotated[bool, typer.Option("--depth/--no-depth", help="Also store depth images.")] = False,
+    image_size: Annotated[int, typer.Option(min=16, max=512, help="Square image side in pixels.")] = 96,
+    quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+):
+    """Collect scripted-expert grasping demonstrations in the bundled PyBullet benchmark."""
+    from spartn.data import validate as validate_file
+    from spartn.sim.collect import collect as run_collect
+
+    objs = _objects_or_fail(objects)
+    path = run_collect(objs, episodes, seed, out, dart=dart, workers=workers,
+                       image_size=image_size, depth=depth, quiet=quiet)
+    s = validate_file(path)
+    rate = "unknown" if s["success_rate"] is None else f"{100 * s['success_rate']:.1f}%"
+    typer.echo(f"wrote {path}: {s['demos']} demos, {s['steps']} steps, expert success {rate}")
+
+
+@app.command("eval")
+def eval_cmd(
+    policy: Annotated[str, typer.Option(help="expert | random | a policy checkpoint path.")] = "expert",
+    objects: Annotated[str, typer.Option(help="train | heldout-id | heldout-ood | names | paths/globs.")] = "heldout-ood",
+    trials: Annotated[int, typer.Option(min=1, help="Trials per object.")] = 10,
+    seed: Annotated[int, typer.Option(help="Evaluation seed (scene seeds come from seed, object, trial).")] = 0,
+    out: Annotated[Path, typer.Option(help="Output folder (results.json, videos/).")] = Path("eval"),
+    videos: Annotated[int, typer.Option(min=0, help="Save the first K rollouts as mp4.")] = 0,
+    workers: Annotated[int, typer.Option(min=1, help="Worker processes.")] = 1,
+    quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+):
+    """Closed-loop evaluation: success rate per object, written to OUT/results.json and printed as a table."""
+    from rich.console import Console
+
+    from spartn.eval.rollout import evaluate, results_table
+
+    if policy not in ("expert", "random") and not Path(policy).exists():
+        raise SpartnInputError(f"--policy {policy!r}: not expert, random, nor an existing checkpoint")
+    objs = _objects_or_fail(objects)
+    results = evaluate(policy, objs, trials, seed, out, videos=videos, workers=workers, quiet=quiet)
+    results["objects"] = objects
+    Console().print(results_table(results, title=f"{policy} on {objects} ({trials} trials/object, seed {seed})"))
+    typer.echo(f"success rate: {100 * results['success_rate']:.1f}% ({out / 'results.json'})")
+
+
+@bench_app.command("collect")
+def bench_collect(
+    episodes: Annotated[int, typer.Option(min=1, help="Episodes to collect.")] = 20,
+    workers: Annotated[int, typer.Option(min=1, help="Worker processes.")] = 1,
+    objects: Annotated[str, typer.Option(help="Object set.")] = "train",
+    dart: Annotated[bool, typer.Option("--dart/--no-dart")] = False,
+    seed: Annotated[int, typer.Option()] = 0,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+):
+    """Time demonstration collection: episodes/s and render ms/frame (measured, on this machine)."""
+    import tempfile
+    import time
+
+    import numpy as np
+
+    from spartn.sim.collect import collect as run_collect
+    from spartn.sim.scene import GraspScene, SceneConfig
+
+    objs = _objects_or_fail(objects)
+    with GraspScene(SceneConfig()) as scene:
+        scene.reset(objs[0], seed)
+        scene.observe()
+        t0 = time.perf_counter()
+        for _ in range(20):
+            scene.observe()
+        obs_ms = (time.perf_counter() - t0) / 20 * 1e3
+        T = scene.ee_pose() @ scene.T_ee_cam
+        t0 = time.perf_counter()
+        for _ in range(20):
+            scene.render_wrist(T)
+        oracle_ms = (time.perf_counter() - t0) / 20 * 1e3
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        path = run_collect(objs, episodes, seed, Path(tmp) / "bench.hdf5", dart=dart, workers=workers, quiet=True)
+        wall = time.perf_counter() - t0
+        from spartn.data import load_demos
+
+        demos, _ = load_demos(path, images=False)
+    steps = sum(len(d) for d in demos)
+    result = {
+        "episodes": episodes, "workers": workers, "dart": dart, "wall_s": round(wall, 2),
+        "episodes_per_s": round(episodes / wall, 3), "steps_per_s": round(steps / wall, 1),
+        "success_rate": float(np.mean([bool(d.success) for d in demos])),
+        "observe_ms": round(obs_ms, 2), "render_wrist_ms": round(oracle_ms, 2),
+        "projected_200_demos_s": round(200 / (episodes / wall), 1),
+    }
+    if as_json:
+        typer.echo(json.dumps(result))
+    else:
+        for k, v in result.items():
+            typer.echo(f"{k}: {v}")
 # --- end sim ---
 
 # ------------------------------------------------------------------------------------- nerf (issue 4)
@@ -216,7 +325,7 @@ def train_cmd(
     device: Annotated[str | None, typer.Option(help="torch device (default cpu).")] = None,
     ckpt_every: Annotated[int, typer.Option(help="Checkpoint every K steps.")] = 1000,
     proprio: Annotated[bool, typer.Option("--proprio", help="Also feed T_world_ee to the head.")] = False,
-    threads: Annotated[int | None, typer.Option(help="torch threads while training.")] = None,
+    threads: Annotated[int, typer.Option(help="torch threads while training (0: torch's default).")] = 1,
     quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
 ):
     """Behaviour cloning on D (∪ D~): Algorithm 1 line 19. Prints the checkpoint path and final losses."""
@@ -228,7 +337,7 @@ def train_cmd(
     try:
         cfg = TrainConfig(data=data, aug=aug, encoder=encoder, loss=loss, steps=steps, batch=batch, lr=lr, seed=seed,
                           out=out, image_aug=image_aug, weights=weights, resume=resume, device=device,
-                          quiet=quiet, ckpt_every=ckpt_every, proprio=proprio, threads=threads)
+                          quiet=quiet, ckpt_every=ckpt_every, proprio=proprio, threads=threads or None)
         ckpt = train(cfg)
     except ValueError as err:
         if type(err).__name__ == "DatasetError":
@@ -283,6 +392,7 @@ def bench_policy_cmd(
     act_calls: Annotated[int, typer.Option(help="Timed act() calls.")] = 200,
     train_steps: Annotated[int, typer.Option(help="Timed training steps (0: skip).")] = 20,
     batch: Annotated[int, typer.Option(help="Training batch.")] = 64,
+    train_threads: Annotated[int, typer.Option(help="torch threads while training.")] = 1,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
 ):
     """Policy latency (act on 1 CPU thread; target ≤ 10 ms for conv at 96×96) and training steps/s."""
@@ -291,7 +401,7 @@ def bench_policy_cmd(
     if encoder not in ("conv", "resnet18"):
         raise SpartnInputError(f"--encoder {encoder!r}: choose conv or resnet18")
     r = bench_policy(encoder=encoder, image_size=image_size, act_calls=act_calls, train_steps=train_steps,
-                     batch=batch, checkpoint=checkpoint)
+                     batch=batch, checkpoint=checkpoint, train_threads=train_threads)
     if as_json:
         typer.echo(json.dumps(r))
         return

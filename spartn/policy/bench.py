@@ -37,6 +37,7 @@ def bench_policy(
     batch: int = 64,
     checkpoint: str | Path | None = None,
     seed: int = 0,
+    train_threads: int = 1,
 ) -> dict:
     """Time ``Policy.act`` (1 thread, median over ``act_calls`` after warm-up) and ``train`` steps/s.
 
@@ -76,12 +77,14 @@ def bench_policy(
     if train_steps > 0:
         original, augmented = _random_set(512, H, rng), _random_set(512, H, rng)
         sampler = MixedSampler(original, augmented, batch, seed)
+        torch.set_num_threads(train_threads)
         result["loader_samples_per_s"] = round(measure_loader(sampler, 20), 1)
+        torch.set_num_threads(threads_before)
         data = TrainingData(original, augmented, _random_set(0, H, rng), DEFAULT_ACTION_SCALE, (H, W), 0.0)
         with tempfile.TemporaryDirectory() as tmp:
             cfg = TrainConfig(data="<in-memory>", encoder=encoder, steps=train_steps, batch=batch, seed=seed,
                               out=tmp, quiet=True, log_every=train_steps, eval_every=train_steps,
-                              ckpt_every=10**9)
+                              ckpt_every=10**9, threads=train_threads)
             t0 = time.perf_counter()
             train(cfg, data=data)
             wall = time.perf_counter() - t0
@@ -89,7 +92,7 @@ def bench_policy(
         result.update({
             "train_steps": train_steps,
             "train_batch": batch,
-            "train_threads": torch.get_num_threads(),
+            "train_threads": train_threads,
             "train_steps_per_s": round(train_steps / log_elapsed, 3),
             "train_wall_s_incl_setup": round(wall, 2),
         })

@@ -30,7 +30,7 @@ class PolicyConfig:
     encoder: str = "conv"
     image_size: tuple[int, int] = (96, 96)
     #: conv encoder: channels of the four conv layers and widths of its two feed-forward layers.
-    conv_channels: tuple[int, ...] = (32, 64, 128, 128)
+    conv_channels: tuple[int, ...] = (16, 32, 64, 128)
     conv_fc: tuple[int, int] = (256, 256)
     #: hidden widths of the MLP head (two hidden layers + the output layer = 3 layers).
     head_hidden: tuple[int, ...] = (512, 512)

@@ -60,13 +60,14 @@ class TrainConfig:
     proprio: bool = False
     head_hidden: tuple[int, ...] = (512, 512)
     #: conv encoder widths (App. D.1 gives the layer counts, not the widths).
-    conv_channels: tuple[int, ...] = (32, 64, 128, 128)
+    conv_channels: tuple[int, ...] = (16, 32, 64, 128)
     conv_fc: tuple[int, int] = (256, 256)
     ckpt_every: int = 1000
     eval_every: int = 250
     log_every: int = 25
-    #: torch intra-op threads while training (None: leave torch's setting).
-    threads: int | None = None
+    #: torch intra-op threads while training (None: leave torch's setting). One by default: on a shared
+    #: 2-core machine two OpenMP threads measured 7× slower per step than one (spin-wait contention).
+    threads: int | None = 1
 
     def __post_init__(self):
         if self.encoder not in ENCODERS:
