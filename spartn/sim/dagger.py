@@ -61,6 +61,8 @@ def relabelled_demo(record, name: str, object_name: str | None = None) -> Demo |
     Each visited state (image, T_world_ee) is paired with the expert's re-planned action from that state,
     clipped to [−1, 1]. Returns None for an episode with no labelled state.
     """
+    if record.expert_actions is None:
+        return None
     labels = np.asarray(record.expert_actions, dtype=np.float64)
     n = min(len(labels), len(record.images))
     if n == 0:
@@ -119,7 +121,7 @@ def _scene_config(meta: DatasetMeta):
     from spartn.sim.scene import SceneConfig
 
     env = meta.env_args or {}
-    cfg = SceneConfig.from_dict(env.get("scene_config", env.get("scene", env)))
+    cfg = SceneConfig.from_dict(env.get("env_kwargs", {}))  # what spartn.sim.collect stores
     cfg.height, cfg.width = int(meta.camera.height), int(meta.camera.width)
     return cfg
 

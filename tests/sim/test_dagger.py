@@ -1,0 +1,64 @@
+"""DAgger (Table 1's online baseline): roll out, relabel with the expert, aggregate into a §3 file, retrain."""
+
+from __future__ import annotations
+
+import json
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from spartn.data import load_demos, validate
+from spartn.policy import Policy
+from spartn.sim.dagger import DaggerConfig, dagger, episode_seeds, relabelled_demo
+
+
+def test_relabelled_demo_pairs_visited_states_with_expert_labels():
+    n = 4
+    record = SimpleNamespace(
+        images=np.zeros((n, 8, 8, 3), np.uint8),
+        T_world_ee=np.tile(np.eye(4), (n, 1, 1)),
+        actions=np.zeros((n, 7)),
+        expert_actions=np.array([[0.5] * 6 + [-1.0]] * (n - 1) + [[1.5] * 6 + [1.0]]),
+        success=False,
+    )
+    demo = relabelled_demo(record, "demo_7", "obj")
+    assert demo.name == "demo_7" and len(demo) == n and demo.success is False
+    np.testing.assert_array_equal(demo.actions[0], [0.5] * 6 + [-1.0])
+    np.testing.assert_array_equal(demo.actions[-1], [1.0] * 6 + [1.0])  # clipped to [-1, 1]
+    assert relabelled_demo(SimpleNamespace(**{**vars(record), "expert_actions": None}), "demo_0") is None
+
+
+def test_episode_seeds_are_seeded_and_differ_per_round():
+    assert np.array_equal(episode_seeds(0, 1, 5), episode_seeds(0, 1, 5))
+    assert not np.array_equal(episode_seeds(0, 1, 5), episode_seeds(0, 2, 5))
+    assert not np.array_equal(episode_seeds(0, 1, 5), episode_seeds(1, 1, 5))
+
+
+@pytest.fixture(scope="module")
+def sim_demos(tmp_path_factory):
+    from spartn.sim.collect import collect
+    from spartn.sim.objects import resolve_objects
+
+    out = tmp_path_factory.mktemp("dagger") / "demos.hdf5"
+    return collect(resolve_objects("train")[:2], 2, seed=0, out=out, image_size=32, quiet=True)
+
+
+def test_dagger_tiny_run(tmp_path, sim_demos):
+    cfg = DaggerConfig(data=sim_demos, out=tmp_path / "dagger", objects="train", rounds=1, episodes_per_round=2,
+                       steps=4, batch=8, seed=0, max_steps=6, quiet=True)
+    summary = dagger(cfg)
+    assert [r["round"] for r in summary["rounds"]] == [0, 1]
+    agg = tmp_path / "dagger" / "round_1" / "dagger.hdf5"
+    assert validate(agg)["demos"] == 2
+    demos, meta = load_demos(agg)
+    # Every visited state of each rollout is relabelled (≤ max_steps per episode).
+    assert summary["rounds"][1]["dagger_samples"] == sum(len(d) for d in demos) <= 2 * 6
+    assert all(np.all(np.abs(d.actions) <= 1.0) and d.images.shape[1:] == (32, 32, 3) for d in demos)
+    assert all("scene" in d.attrs for d in demos)
+    config = json.loads((tmp_path / "dagger" / "round_1" / "config.json").read_text())
+    base = json.loads((tmp_path / "dagger" / "round_0" / "config.json").read_text())
+    assert config["data"]["original_samples"] == base["data"]["original_samples"] + sum(len(d) for d in demos)
+    policy = Policy.load(summary["checkpoint"], threads=None)
+    assert policy.act(np.zeros((32, 32, 3), np.uint8), np.eye(4)).shape == (7,)
+    assert json.loads((tmp_path / "dagger" / "summary.json").read_text())["checkpoint"] == summary["checkpoint"]
