@@ -127,11 +127,13 @@ def _objects_or_fail(spec: str):
 
 @app.command()
 def collect(
-    objects: Annotated[str, typer.Option(help="train | heldout-id | heldout-ood | object names | URDF/OBJ paths or globs (comma-separated).")] = "train",
-    episodes: Annotated[int, typer.Option(min=1, help="Number of demonstrations (failed ones are kept, flagged).")] = 10,
+    objects: Annotated[str, typer.Option(
+        help="train | heldout-id | heldout-ood | object names | URDF/OBJ paths or globs (comma-separated).")] = "train",
+    episodes: Annotated[int, typer.Option(min=1, help="Number of demos (failed ones are kept, flagged).")] = 10,
     seed: Annotated[int, typer.Option(help="Collection seed: demo i depends only on (seed, i).")] = 0,
     out: Annotated[Path, typer.Option(help="Output DESIGN §3 HDF5 file.")] = Path("demos.hdf5"),
-    dart: Annotated[bool, typer.Option("--dart/--no-dart", help="DART noise at steps 5-13 (labels stay the expert's).")] = False,
+    dart: Annotated[bool, typer.Option(
+        "--dart/--no-dart", help="DART noise at steps 5-13 (labels stay the expert's).")] = False,
     workers: Annotated[int, typer.Option(min=1, help="Worker processes (output does not depend on it).")] = 1,
     depth: Annotated[bool, typer.Option("--depth/--no-depth", help="Also store depth images.")] = False,
     image_size: Annotated[int, typer.Option(min=16, max=512, help="Square image side in pixels.")] = 96,
@@ -152,9 +154,10 @@ def collect(
 @app.command("eval")
 def eval_cmd(
     policy: Annotated[str, typer.Option(help="expert | random | a policy checkpoint path.")] = "expert",
-    objects: Annotated[str, typer.Option(help="train | heldout-id | heldout-ood | names | paths/globs.")] = "heldout-ood",
+    objects: Annotated[str, typer.Option(
+        help="train | heldout-id | heldout-ood | names | paths/globs.")] = "heldout-ood",
     trials: Annotated[int, typer.Option(min=1, help="Trials per object.")] = 10,
-    seed: Annotated[int, typer.Option(help="Evaluation seed (scene seeds come from seed, object, trial).")] = 0,
+    seed: Annotated[int, typer.Option(help="Evaluation seed (scene seeds derive from seed, object, trial).")] = 0,
     out: Annotated[Path, typer.Option(help="Output folder (results.json, videos/).")] = Path("eval"),
     videos: Annotated[int, typer.Option(min=0, help="Save the first K rollouts as mp4.")] = 0,
     workers: Annotated[int, typer.Option(min=1, help="Worker processes.")] = 1,
@@ -373,6 +376,10 @@ def dagger_cmd(
         raise SpartnInputError(f"{data}: no such file")
     if rounds < 0 or episodes_per_round < 1:
         raise SpartnInputError("--rounds must be ≥ 0 and --episodes-per-round ≥ 1")
+    if encoder not in ("conv", "resnet18") or loss not in ("mse", "point-matching"):
+        raise SpartnInputError(f"--encoder {encoder!r} / --loss {loss!r}: choose conv|resnet18, mse|point-matching")
+    if init_policy is not None and not init_policy.exists():
+        raise SpartnInputError(f"{init_policy}: no such file")
     cfg = DaggerConfig(data=data, out=out, objects=objects, rounds=rounds, episodes_per_round=episodes_per_round,
                        steps=steps, encoder=encoder, loss=loss, batch=batch, lr=lr, seed=seed,
                        init_policy=init_policy, quiet=quiet)

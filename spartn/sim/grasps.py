@@ -80,7 +80,10 @@ def object_hull(obj: ObjectSpec) -> ObjectHull:
     hull.apply_translation(-center)
     T, probs = trimesh.poses.compute_stable_poses(hull)
     keep = probs > 0.02
-    T, probs = T[keep][:8], probs[keep][:8]
+    if not keep.any():  # spheres and the like: every orientation is as (un)stable as any other
+        T, probs = np.eye(4)[None], np.ones(1)
+    else:
+        T, probs = T[keep][:8], probs[keep][:8]
     quats = Rotation.from_matrix(T[:, :3, :3]).as_quat()
     return ObjectHull(
         centroid_offset=center,
