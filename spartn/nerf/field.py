@@ -1,0 +1,303 @@
+"""The radiance field ``F_Θ`` of Algorithm 1 line 4: a DVGO/Plenoxels-style dense voxel grid.
+
+Two grids over the contracted cube [-2, 2]³ (:mod:`spartn.nerf.rays`): raw density (1 channel,
+``σ = softplus(raw + shift)``) and colour features (3 diffuse RGB logits, or 12 for spherical harmonics of
+degree 1), read with trilinear ``grid_sample``. A coarse boolean occupancy grid skips empty space, and a
+learned background colour stands in for whatever lies past ``far``. The :class:`FieldConfig` and a hash of
+the training inputs are saved inside every field file, so a file alone rebuilds and identifies the field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+
+from spartn.nerf import volrend
+from spartn.nerf.rays import contract, sample_depths
+
+#: Density is per unit of contracted length × this factor, so its meaning survives coarse-to-fine upsampling.
+DENSITY_UNIT = 32.0
+FIELD_FORMAT = 1
+_SH_C0, _SH_C1 = 0.28209479177387814, 0.4886025119029199
+
+
+@dataclass
+class FieldConfig:
+    """Every knob of a field and its trainer (saved inside each field file).
+
+    Defaults are tuned for 96×96 wrist views on 2 CPU cores (``spartn bench nerf`` measures them).
+    """
+
+    steps: int = 500
+    rays_per_step: int = 4096
+    #: (fraction of steps, grid resolution) — coarse-to-fine schedule of the dense grids.
+    grid_schedule: tuple = ((0.0, 64), (0.3, 96), (0.6, 128))
+    occupancy_res: int = 64
+    occupancy_every: int = 16
+    occupancy_warmup: int = 32
+    occupancy_threshold: float = 1e-3
+    color: str = "rgb"  # "rgb" (diffuse) or "sh1" (view-dependent, degree-1 spherical harmonics)
+    near: float = 0.035
+    far: float = 2.0
+    inner_depth: float = 0.35
+    n_inner: int = 48
+    n_outer: int = 16
+    lr_density: float = 0.1
+    lr_color: float = 0.1
+    lr_decay: float = 0.1  # learning rates fall exponentially to this fraction by the last step
+    tv_density: float = 1e-3
+    tv_color: float = 1e-4
+    tv_every: int = 4
+    tv_until: float = 0.8  # fraction of steps after which TV is switched off (fine detail last)
+    alpha_init: float = 0.01
+    weight_threshold: float = 1e-4  # skip colour lookups for samples whose weight is below this
+    seed: int = 0
+    max_seconds: float | None = None  # optional wall-clock cap (makes the result timing-dependent)
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["grid_schedule"] = [list(x) for x in self.grid_schedule]
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> FieldConfig:
+        names = {f.name for f in dataclasses.fields(cls)}
+        kw = {k: v for k, v in d.items() if k in names}
+        if "grid_schedule" in kw:
+            kw["grid_schedule"] = tuple(tuple(x) for x in kw["grid_schedule"])
+        return cls(**kw)
+
+
+def color_channels(mode: str) -> int:
+    if mode == "rgb":
+        return 3
+    if mode == "sh1":
+        return 12
+    raise ValueError(f"unknown colour mode {mode!r} (expected 'rgb' or 'sh1')")
+
+
+@dataclass
+class RayBundle:
+    """Rays in the field's *normalised* coordinates: origins (R, 3), dirs (R, 3) with t = camera depth,
+    and unit world directions (R, 3) for view-dependent colour."""
+
+    origins: torch.Tensor
+    dirs: torch.Tensor
+    viewdirs: torch.Tensor
+
+
+class Field(torch.nn.Module):
+    """A trained (or training) radiance field. Build with :func:`spartn.nerf.fit` or :meth:`Field.load`."""
+
+    def __init__(self, config: FieldConfig, centre, half_extent, resolution: int, device=None):
+        super().__init__()
+        self.config = config
+        self.input_hash: str = ""
+        self.info: dict = {}
+        dev = torch.device(device) if device is not None else torch.device("cpu")
+        self.register_buffer("centre", torch.as_tensor(centre, dtype=torch.float32, device=dev).reshape(3))
+        self.register_buffer("half_extent", torch.as_tensor(half_extent, dtype=torch.float32, device=dev).reshape(3))
+        r = int(resolution)
+        self.density = torch.nn.Parameter(torch.zeros(1, 1, r, r, r, device=dev))
+        self.features = torch.nn.Parameter(torch.zeros(1, color_channels(config.color), r, r, r, device=dev))
+        self.background = torch.nn.Parameter(torch.zeros(3, device=dev))
+        o = config.occupancy_res
+        self.register_buffer("occupancy", torch.ones(o, o, o, dtype=torch.bool, device=dev))
+        # softplus(shift) · (one voxel of a 128 grid) gives alpha_init: empty space starts nearly transparent.
+        a = torch.tensor(config.alpha_init, dtype=torch.float64)
+        self.shift = float(torch.log(torch.expm1(-torch.log1p(-a))))
+
+    # ------------------------------------------------------------------------------------------- geometry
+    @property
+    def resolution(self) -> int:
+        return int(self.density.shape[-1])
+
+    @property
+    def device(self) -> torch.device:
+        return self.density.device
+
+    def normalise_rays(self, origins: torch.Tensor, dirs: torch.Tensor) -> RayBundle:
+        """World (field-frame) rays (R, 3) → :class:`RayBundle` in inner-box-normalised coordinates."""
+        viewdirs = dirs / dirs.norm(dim=-1, keepdim=True)
+        return RayBundle((origins - self.centre) / self.half_extent, dirs / self.half_extent, viewdirs)
+
+    def world_to_contracted(self, x_world: torch.Tensor) -> torch.Tensor:
+        return contract((x_world - self.centre) / self.half_extent)
+
+    # ------------------------------------------------------------------------------------------ the field
+    def _lookup(self, grid: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+        """Trilinear lookup of (1, C, R, R, R) at contracted points y (P, 3) → (P, C)."""
+        g = (y / 2.0).reshape(1, 1, 1, -1, 3)
+        out = F.grid_sample(grid, g, mode="bilinear", padding_mode="border", align_corners=True)
+        return out.reshape(grid.shape[1], -1).T
+
+    def sigma(self, y: torch.Tensor) -> torch.Tensor:
+        """Density (P,) at contracted points y (P, 3), per unit contracted length × :data:`DENSITY_UNIT`."""
+        return F.softplus(self._lookup(self.density, y)[:, 0] + self.shift)
+
+    def rgb(self, y: torch.Tensor, viewdirs: torch.Tensor) -> torch.Tensor:
+        """Colour (P, 3) in [0, 1] at contracted points y (P, 3) seen along unit directions (P, 3)."""
+        f = self._lookup(self.features, y)
+        if self.config.color == "rgb":
+            return torch.sigmoid(f)
+        f = f.reshape(-1, 3, 4)
+        basis = torch.cat([torch.full_like(viewdirs[:, :1], _SH_C0), _SH_C1 * viewdirs[:, [1, 2, 0]]], dim=-1)
+        return torch.sigmoid((f * basis[:, None, :]).sum(-1))
+
+    def occupancy_cells(self, y: torch.Tensor) -> torch.Tensor:
+        """(...) int64 flat index of the occupancy cell holding each contracted point y (..., 3)."""
+        o = self.occupancy.shape[0]
+        idx = ((y + 2.0) * (o / 4.0)).long().clamp_(0, o - 1)
+        return (idx[..., 2] * o + idx[..., 1]) * o + idx[..., 0]
+
+    def ray_samples(self, rays: RayBundle, jitter: torch.Tensor | None = None):
+        """Sample points along rays.
+
+        Returns:
+            y_mid (R, S, 3) contracted interval midpoints, s_delta (R, S) contracted interval lengths
+            (× :data:`DENSITY_UNIT`), t_mid (R, S) camera depths of the midpoints.
+        """
+        cfg = self.config
+        t = sample_depths(rays.origins, rays.dirs, cfg.near, cfg.far, cfg.n_inner, cfg.n_outer, jitter)
+        y_edges = contract(rays.origins[:, None, :] + t[..., None] * rays.dirs[:, None, :])  # (R, S+1, 3)
+        s_delta = (y_edges[:, 1:] - y_edges[:, :-1]).norm(dim=-1) * DENSITY_UNIT
+        return 0.5 * (y_edges[:, 1:] + y_edges[:, :-1]), s_delta, 0.5 * (t[:, 1:] + t[:, :-1])
+
+    def composite(self, y_mid: torch.Tensor, s_delta: torch.Tensor, viewdirs: torch.Tensor,
+                  cells: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Volume-render sampled rays (Alg. 1 "NeRF-Render").
+
+        Samples in unoccupied cells get zero density without touching the grids; colour is looked up only
+        where the weight exceeds ``weight_threshold`` (their contribution is negligible).
+
+        Args:
+            y_mid (R, S, 3), s_delta (R, S): from :meth:`ray_samples`; viewdirs (R, 3) unit directions;
+            cells: optional precomputed :meth:`occupancy_cells` of y_mid (R, S).
+        Returns:
+            rgb (R, 3) in [0, 1] composited over the learned background, weights (R, S).
+        """
+        cfg = self.config
+        if cells is None:
+            cells = self.occupancy_cells(y_mid)
+        n_rays, n_samples = s_delta.shape
+        y_flat = y_mid.reshape(-1, 3)
+        occ = self.occupancy.reshape(-1)[cells.reshape(-1)].nonzero().squeeze(1)
+        sigma = s_delta.new_zeros(n_rays * n_samples)
+        if len(occ):
+            sigma = sigma.index_put((occ,), self.sigma(y_flat.index_select(0, occ)))
+        weights = _weights(s_delta, sigma.reshape(n_rays, n_samples))
+        w_flat = weights.reshape(-1)
+        keep = (w_flat.detach() > cfg.weight_threshold).nonzero().squeeze(1)
+        rgb = s_delta.new_zeros(n_rays, 3)
+        if len(keep):
+            rows = keep // n_samples
+            c = self.rgb(y_flat.index_select(0, keep), viewdirs.index_select(0, rows))
+            rgb = rgb.index_add(0, rows, c * w_flat.index_select(0, keep)[:, None])
+        opacity = weights.sum(-1, keepdim=True)
+        return volrend.composite_background(rgb, opacity, torch.sigmoid(self.background)), weights
+
+    def render_rays(self, rays: RayBundle, jitter: torch.Tensor | None = None):
+        """Render rays: rgb (R, 3) in [0, 1], depth (R,) expected camera depth in metres (the background
+        counts as ``far``), opacity (R,)."""
+        y_mid, s_delta, t_mid = self.ray_samples(rays, jitter)
+        rgb, weights = self.composite(y_mid, s_delta, rays.viewdirs)
+        opacity = weights.sum(-1)
+        depth = (weights * t_mid).sum(-1) + (1.0 - opacity) * self.config.far
+        return rgb, depth, opacity
+
+    # --------------------------------------------------------------------------------------- maintenance
+    @torch.no_grad()
+    def voxel_alpha(self) -> torch.Tensor:
+        """(R, R, R) opacity of one voxel step at every grid node."""
+        step = 4.0 / (self.resolution - 1) * DENSITY_UNIT
+        return 1.0 - torch.exp(-F.softplus(self.density[0, 0] + self.shift) * step)
+
+    @torch.no_grad()
+    def update_occupancy(self, visible: torch.Tensor) -> None:
+        """Occupancy = seen by a training camera AND some node within one voxel has alpha > threshold."""
+        a = F.max_pool3d(self.voxel_alpha()[None, None], 3, stride=1, padding=1)
+        a = F.adaptive_max_pool3d(a, self.config.occupancy_res)[0, 0]
+        self.occupancy.copy_((a > self.config.occupancy_threshold) & visible)
+
+    @torch.no_grad()
+    def upsample(self, resolution: int) -> None:
+        """Trilinearly resample both grids to ``resolution``³ (coarse-to-fine); new Parameters."""
+        size = (resolution,) * 3
+        self.density = torch.nn.Parameter(F.interpolate(self.density.data, size, mode="trilinear",
+                                                        align_corners=True))
+        self.features = torch.nn.Parameter(F.interpolate(self.features.data, size, mode="trilinear",
+                                                         align_corners=True))
+
+    # -------------------------------------------------------------------------------------------- storage
+    def save(self, path) -> Path:
+        """Write the field (config, input hash, grids) to ``path`` atomically (temp file + rename)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        payload = {
+            "format": FIELD_FORMAT,
+            "config": self.config.to_dict(),
+            "input_hash": self.input_hash,
+            "info": dict(self.info),
+            "centre": self.centre.cpu(),
+            "half_extent": self.half_extent.cpu(),
+            "density": self.density.detach().cpu().half(),
+            "features": self.features.detach().cpu().half(),
+            "background": self.background.detach().cpu(),
+            "occupancy": self.occupancy.cpu(),
+        }
+        tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
+        torch.save(payload, tmp)
+        os.replace(tmp, path)
+        return path
+
+    @classmethod
+    def load(cls, path, device=None) -> Field:
+        """Rebuild a field from :meth:`save`'s file on ``device`` (default CUDA if available, else CPU)."""
+        payload = torch.load(Path(path), map_location="cpu", weights_only=True)
+        if payload.get("format") != FIELD_FORMAT:
+            raise ValueError(f"{path}: not a spartn field file (format {payload.get('format')!r})")
+        config = FieldConfig.from_dict(payload["config"])
+        dev = resolve_device(device)
+        f = cls(config, payload["centre"], payload["half_extent"], payload["density"].shape[-1], device=dev)
+        with torch.no_grad():
+            f.density.copy_(payload["density"].float())
+            f.features.copy_(payload["features"].float())
+            f.background.copy_(payload["background"])
+            f.occupancy.copy_(payload["occupancy"])
+        f.input_hash = payload["input_hash"]
+        f.info = dict(payload.get("info", {}))
+        return f
+
+    @torch.no_grad()
+    def quantise_(self) -> Field:
+        """Round the grids to float16 precision (what :meth:`save` stores), so save → load is exact."""
+        self.density.data = self.density.data.half().float()
+        self.features.data = self.features.data.half().float()
+        return self
+
+
+def _weights(s_delta: torch.Tensor, sigma: torch.Tensor) -> torch.Tensor:
+    """:func:`volrend.render_weight_from_density` on interval lengths (R, S) → weights (R, S)."""
+    sigma_delta = sigma * s_delta
+    trans = torch.exp(-(torch.cumsum(sigma_delta, dim=-1) - sigma_delta))
+    return trans * (1.0 - torch.exp(-sigma_delta))
+
+
+def resolve_device(device=None) -> torch.device:
+    """``None``/``"auto"`` → CUDA if available else CPU; otherwise ``torch.device(device)``."""
+    if device is None or device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(device)
+
+
+def read_input_hash(path) -> str | None:
+    """The input hash stored in a field file, or None if the file is missing or unreadable (cache check)."""
+    try:
+        return torch.load(Path(path), map_location="cpu", weights_only=True).get("input_hash")
+    except Exception:  # noqa: BLE001 - a corrupt/partial cache entry is simply a miss
+        return None

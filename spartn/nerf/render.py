@@ -1,0 +1,45 @@
+"""Rendering whole images from a field: Algorithm 1 line 17, ``Ĩ_k = NeRF-Render(T̃_k; F_Θ^τ)``."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from spartn.nerf.field import Field
+from spartn.nerf.rays import pixel_directions
+
+
+@torch.no_grad()
+def render(field: Field, T_nerf_cam, K, H: int, W: int, batch: int = 1 << 16) -> tuple[np.ndarray, np.ndarray]:
+    """Render images at camera poses, batched over poses and rays.
+
+    Args:
+        field: a trained :class:`Field`.
+        T_nerf_cam: (B, 4, 4) or (4, 4) OpenCV camera-to-field poses (sim: ``T_world_cam``).
+        K: (3, 3) intrinsics; H, W: image size.
+        batch: rays per chunk (memory ∝ batch × samples per ray).
+    Returns:
+        rgb (B, H, W, 3) uint8 and depth (B, H, W) float32 camera z-depth in metres (``far`` where nothing
+        was hit); a (4, 4) pose gives (H, W, 3) and (H, W).
+    """
+    T = np.asarray(T_nerf_cam, dtype=np.float64)
+    single = T.ndim == 2
+    T = T.reshape(-1, 4, 4)
+    dev = field.device
+    Tt = torch.as_tensor(T, dtype=torch.float32, device=dev)
+    d_cam = torch.as_tensor(pixel_directions(K, H, W), dtype=torch.float32, device=dev).reshape(-1, 3)
+    n_pix = H * W
+    total = len(T) * n_pix
+    rgb = torch.empty(total, 3, device=dev)
+    depth = torch.empty(total, device=dev)
+    for lo in range(0, total, batch):
+        hi = min(lo + batch, total)
+        k = torch.arange(lo, hi, device=dev)
+        cam, pix = k // n_pix, k % n_pix
+        dirs = torch.einsum("rij,rj->ri", Tt[cam, :3, :3], d_cam[pix])
+        origins = Tt[cam, :3, 3]
+        c, d, _ = field.render_rays(field.normalise_rays(origins, dirs))
+        rgb[lo:hi], depth[lo:hi] = c, d
+    img = (rgb.clamp(0, 1) * 255 + 0.5).to(torch.uint8).reshape(len(T), H, W, 3).cpu().numpy()
+    dep = depth.reshape(len(T), H, W).float().cpu().numpy()
+    return (img[0], dep[0]) if single else (img, dep)
