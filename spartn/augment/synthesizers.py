@@ -172,14 +172,13 @@ class OracleSynthesizer:
     rotation_only: bool = False
 
     def fit(self, demo: Demo, camera: CameraInfo, gripper_mask: np.ndarray):
-        from spartn.sim.scene import GraspScene, SceneConfig
+        from spartn.sim.scene import GraspScene
 
         if "scene" not in demo.attrs:
             from spartn.data import DatasetError
 
             raise DatasetError("<dataset>", demo.name, "attrs/scene", "missing: the oracle needs simulator demos")
-        config = SceneConfig(image_size=camera.height) if camera.height == camera.width else None
-        return GraspScene.from_scene_attrs(demo.attrs["scene"], config=config)
+        return GraspScene.from_scene_attrs(demo.attrs["scene"])  # the demo's own scene config and image size
 
     def render(self, state, T_world_cam: np.ndarray) -> np.ndarray:
         rgb, _ = state.render_wrist(np.asarray(T_world_cam).reshape(-1, 4, 4))

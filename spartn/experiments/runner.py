@@ -88,11 +88,8 @@ def _log(quiet: bool, msg: str) -> None:
 
 
 def _train_job(job: dict) -> str:
-    import torch
-
     from spartn.policy import TrainConfig, train
 
-    torch.set_num_threads(job.pop("threads"))
     return str(train(TrainConfig(**job)))
 
 
