@@ -1,0 +1,56 @@
+"""Closed-loop evaluation: identical trials for every method, the results.json schema, videos, DAgger relabels."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from spartn.eval.rollout import ExpertPolicy, RandomPolicy, evaluate, rollout_episode, trial_seed
+from spartn.sim.expert import Expert
+from spartn.sim.objects import resolve_objects
+from spartn.sim.scene import GraspScene, SceneConfig
+
+
+def test_trial_seeds_depend_only_on_seed_object_trial():
+    assert trial_seed(0, "duck", 3) == trial_seed(0, "duck", 3)
+    assert len({trial_seed(0, "duck", t) for t in range(10)}) == 10
+    assert trial_seed(0, "duck", 0) != trial_seed(0, "mug", 0) != trial_seed(1, "mug", 0)
+
+
+def test_results_schema_and_identical_trials_across_policies(tmp_path):
+    objs = resolve_objects("duck,random_900")
+    expert = evaluate("expert", objs, trials=2, seed=7, out_dir=tmp_path / "expert", videos=1, quiet=True)
+    random = evaluate("random", objs, trials=2, seed=7, out_dir=tmp_path / "random", quiet=True)
+    on_disk = json.loads((tmp_path / "expert" / "results.json").read_text())
+    assert on_disk == json.loads(json.dumps(expert))
+    assert {"success_rate", "per_object", "trials"} <= set(on_disk)
+    assert 0.0 <= on_disk["success_rate"] <= 1.0
+    assert set(on_disk["per_object"]) == {"duck", "random_900"}
+    for t in on_disk["trials"]:
+        assert {"object", "seed", "success", "steps"} <= set(t)
+        assert isinstance(t["success"], bool) and 1 <= t["steps"] <= 40
+    assert [(t["object"], t["seed"]) for t in expert["trials"]] == [(t["object"], t["seed"]) for t in random["trials"]]
+    assert expert["success_rate"] == 1.0
+    assert random["success_rate"] <= 0.1
+    videos = list((tmp_path / "expert" / "videos").glob("*.mp4"))
+    assert len(videos) == 1 and videos[0].stat().st_size > 1000
+
+
+def test_random_policy_fails(tmp_path):
+    objs = resolve_objects("cube,sphere,random_950")
+    results = evaluate(RandomPolicy(0), objs, trials=3, seed=0, out_dir=tmp_path, quiet=True)
+    assert results["success_rate"] <= 0.1
+
+
+def test_rollout_episode_records_expert_relabels():
+    with GraspScene(SceneConfig()) as scene:
+        scene.reset(resolve_objects("random_010")[0], 1)
+        rec = rollout_episode(scene, ExpertPolicy(), max_steps=40, expert=Expert())
+        assert rec.success and rec.steps == len(rec.actions) == len(rec.images) == len(rec.T_world_ee)
+        assert rec.images.shape[1:] == (96, 96, 3) and rec.images.dtype == np.uint8
+        np.testing.assert_allclose(rec.actions, rec.expert_actions)  # the expert relabels its own states
+        scene.reset(resolve_objects("random_010")[0], 1)
+        rec = rollout_episode(scene, RandomPolicy(3), max_steps=5, expert=Expert())
+        assert rec.steps <= 5 and rec.expert_actions.shape == (rec.steps, 7)
+        assert np.all(np.abs(rec.expert_actions) <= 1.0)

@@ -1,0 +1,147 @@
+"""The scene is the source of Algorithm 1's inputs: its camera conventions are the specification here."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from spartn.geometry import encode_action, invert, perturb, pose_from_vector, sample_noise
+from spartn.sim.objects import resolve_objects
+from spartn.sim.scene import (
+    FLOOR_Z,
+    IK_TOLERANCE_POS,
+    IK_TOLERANCE_ROT,
+    TABLE_TOP_Z,
+    GraspScene,
+    SceneConfig,
+    look_at_pose,
+    pose_error,
+)
+
+
+@pytest.fixture(scope="module")
+def scene():
+    s = GraspScene(SceneConfig())
+    yield s
+    s.close()
+
+
+@pytest.fixture(scope="module")
+def duck():
+    return resolve_objects("duck")[0]
+
+
+def test_same_seed_same_first_image_bytes(scene, duck):
+    other = resolve_objects("random_007")[0]
+    scene.reset(duck, 11)
+    first = scene.observe()[0].tobytes()
+    scene.reset(other, 3)  # something else in between
+    with GraspScene(SceneConfig()) as fresh:
+        fresh.reset(duck, 11)
+        assert fresh.observe()[0].tobytes() == first
+    scene.reset(duck, 11)
+    assert scene.observe()[0].tobytes() == first
+    scene.reset(duck, 12)
+    assert scene.observe()[0].tobytes() != first
+
+
+def test_initial_pose_on_sphere_facing_object(scene, duck):
+    for seed in range(3):
+        scene.reset(duck, seed)
+        T_world_ee = scene.ee_pose()
+        to_obj = scene.object_pose()[:3, 3] - T_world_ee[:3, 3]
+        r = np.linalg.norm(to_obj)
+        assert 0.2 - 2e-3 <= r <= 0.5 + 2e-3
+        # the approach axis (EE +z) points at the object
+        assert np.dot(T_world_ee[:3, 2], to_obj / r) > np.cos(0.01)
+
+
+def test_observation_equals_oracle_render_outside_gripper_mask(scene, duck):
+    """Observed image vs ``render_wrist(T_world_ee @ T_ee_cam)`` (robot hidden): ≤ 1/255 mean outside M."""
+    mask = scene.gripper_mask()
+    scene.reset(duck, 5)
+    for _ in range(4):
+        image, T_world_ee = scene.observe()
+        oracle, _ = scene.render_wrist(T_world_ee @ scene.camera_info().T_ee_cam)
+        diff = np.abs(image.astype(float) - oracle.astype(float)).mean(-1)
+        assert diff[~mask].mean() <= 1.0
+        assert diff[mask].mean() > 5.0  # the gripper really is in the observation and not in the oracle
+        scene.step(encode_action(pose_from_vector(np.array([0.0, 0.0, 0.03, 0.0, 0.05, 0.0])), -1.0))
+
+
+def test_camera_pose_identity_and_back_projection(scene, duck):
+    """``T_world_cam = T_world_ee @ T_ee_cam`` with K and OpenCV axes: depth back-projects onto the table."""
+    scene.reset(duck, 2)
+    info = scene.camera_info()
+    T_world_obj = scene.object_pose()
+    T_world_ee = look_at_pose(T_world_obj[:3, 3] + np.array([-0.05, 0.0, 0.3]), T_world_obj[:3, 3])
+    scene.set_ee_pose(T_world_ee)
+    T_world_cam = scene.ee_pose() @ info.T_ee_cam
+    np.testing.assert_allclose(T_world_cam, scene.observe()[1] @ info.T_ee_cam)
+    _, depth = scene.render_wrist(T_world_cam)
+    H, W = depth.shape
+    v, u = np.mgrid[0:H, 0:W]
+    rays = np.stack([u + 0.5, v + 0.5, np.ones_like(u, float)], -1) @ np.linalg.inv(info.K).T
+    pts_cam = rays * depth[..., None]
+    pts_world = pts_cam @ T_world_cam[:3, :3].T + T_world_cam[:3, 3]
+    table = np.abs(pts_world[..., 2] - TABLE_TOP_Z) < 3e-3
+    assert table.mean() > 0.5  # most of the view is the table top, exactly at z = 0
+    assert np.all(pts_world[..., 2] > FLOOR_Z - 1e-2)
+    # The object's centre projects (K, OpenCV axes) onto a pixel that sees the object, not the table.
+    p_cam = invert(T_world_cam) @ np.append(T_world_obj[:3, 3], 1.0)
+    uv = info.K @ (p_cam[:3] / p_cam[2])
+    pix = depth[int(uv[1]), int(uv[0])]
+    assert pix < p_cam[2] + 1e-3 and pts_world[int(uv[1]), int(uv[0]), 2] > TABLE_TOP_Z + 5e-3
+
+
+def test_gripper_mask_is_fixed_bottom_region(scene):
+    mask = scene.gripper_mask()
+    H, W = mask.shape
+    assert (H, W) == (96, 96)
+    assert 0.02 < mask.mean() < 0.3
+    rows = np.flatnonzero(mask.any(axis=1))
+    assert rows.min() > H // 2 and rows.max() == H - 1  # the open fingers at the image bottom
+    assert np.array_equal(mask, scene.gripper_mask())
+
+
+def test_set_ee_pose_then_corrective_action_reaches_desired_pose(scene, duck):
+    """The augmentation contract: from T_world_ee ε, executing ε⁻¹ T_ee_eedes lands on T_world_ee T_ee_eedes."""
+    rng = np.random.default_rng(0)
+    scene.reset(duck, 4)
+    T_world_ee = scene.ee_pose()
+    T_ee_eedes = pose_from_vector(np.array([0.02, -0.01, 0.03, 0.05, -0.04, 0.1]))
+    for eps in sample_noise(rng, 3, 0.2, 0.003):
+        err = scene.set_ee_pose(perturb(T_world_ee, eps))
+        assert err[0] < IK_TOLERANCE_POS and err[1] < IK_TOLERANCE_ROT
+        T_tilde = scene.ee_pose()
+        label = invert(eps) @ T_ee_eedes
+        scene.step(encode_action(label, -1.0))
+        reached = pose_error(scene.ee_pose(), T_world_ee @ T_ee_eedes)
+        # the tilde pose itself is within IK tolerance of the perturbed pose; both errors add up
+        assert reached[0] < 2 * IK_TOLERANCE_POS and reached[1] < 2 * IK_TOLERANCE_ROT
+        assert pose_error(T_tilde, perturb(T_world_ee, eps))[0] < IK_TOLERANCE_POS
+
+
+def test_from_scene_attrs_rebuilds_the_static_scene(scene, duck):
+    scene.reset(duck, 9)
+    image, T_world_ee = scene.observe()
+    attrs = scene.scene_attrs()
+    import json
+
+    attrs = json.loads(json.dumps(attrs))  # JSON-able, as stored in the dataset
+    with GraspScene.from_scene_attrs(attrs) as rebuilt:
+        rgb, _ = rebuilt.render_wrist(T_world_ee @ rebuilt.T_ee_cam)
+        oracle, _ = scene.render_wrist(T_world_ee @ scene.T_ee_cam)
+        assert np.abs(rgb.astype(float) - oracle.astype(float)).mean() <= 1.0
+        np.testing.assert_allclose(rebuilt.ee_pose(), T_world_ee, atol=2e-3)
+        batch, depth = rebuilt.render_wrist(np.stack([T_world_ee @ rebuilt.T_ee_cam] * 2))
+        assert batch.shape == (2, 96, 96, 3) and depth.shape == (2, 96, 96) and depth.dtype == np.float32
+
+
+def test_object_sets():
+    train, held, ood = (resolve_objects(s) for s in ("train", "heldout-id", "heldout-ood"))
+    assert len(train) == 899 and len(held) == 100  # random_168's mesh is NaN in pybullet_data
+    assert not {o.name for o in train} & {o.name for o in held}
+    assert {"duck", "teddy", "mug", "soccerball", "lego", "jenga", "torus", "cube", "sphere"} <= {o.name for o in ood}
+    with pytest.raises(ValueError):
+        resolve_objects("no-such-set")
