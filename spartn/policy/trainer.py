@@ -135,20 +135,27 @@ def _batch_loss(model, batch: SampleSet, scale: torch.Tensor, cfg: TrainConfig, 
 
 
 @torch.no_grad()
-def validation_loss(model: BCPolicy, valid: SampleSet, scale: torch.Tensor, cfg: TrainConfig, device,
-                    chunk: int = 256) -> float | None:
-    """Mean BC loss over the validation split in eval mode (None when there is no split)."""
+def validation_losses(model: BCPolicy, valid: SampleSet, scale: torch.Tensor, cfg: TrainConfig, device,
+                      chunk: int = 256) -> dict[str, float] | None:
+    """Mean BC loss and its pose / gripper parts over the validation split, eval mode (None: no split)."""
     if len(valid) == 0:
         return None
     was_training = model.training
     model.eval()
-    total = 0.0
+    total = {"loss": 0.0, "pose": 0.0, "gripper": 0.0}
     for start in range(0, len(valid), chunk):
         idx = torch.arange(start, min(start + chunk, len(valid)))
-        loss, _ = _batch_loss(model, valid.take(idx), scale, cfg, device)
-        total += float(loss) * len(idx)
+        loss, parts = _batch_loss(model, valid.take(idx), scale, cfg, device)
+        for key, value in (("loss", float(loss)), *parts.items()):
+            total[key] += value * len(idx)
     model.train(was_training)
-    return total / len(valid)
+    return {k: v / len(valid) for k, v in total.items()}
+
+
+def validation_loss(model: BCPolicy, valid: SampleSet, scale: torch.Tensor, cfg: TrainConfig, device) -> float | None:
+    """Mean BC loss over the validation split in eval mode (None when there is no split)."""
+    losses = validation_losses(model, valid, scale, cfg, device)
+    return None if losses is None else losses["loss"]
 
 
 def _set_encoder_frozen(model: BCPolicy, frozen: bool) -> None:
@@ -297,7 +304,10 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
                               "frozen_encoder": step <= cfg.freeze_steps,
                               "elapsed_s": round(time.perf_counter() - t_start, 3)}
                     if step % cfg.eval_every == 0 or step == cfg.steps:
-                        record["valid_loss"] = validation_loss(model, data.valid, scale, cfg, device)
+                        v = validation_losses(model, data.valid, scale, cfg, device)
+                        record["valid_loss"] = None if v is None else v["loss"]
+                        if v is not None:
+                            record.update(valid_pose=v["pose"], valid_gripper=v["gripper"])
                     log.append(record)
                     bar.update(task, status=f"loss {record['loss']:.4f}")
                     run_loss, run_n, run_aug = 0.0, 0, 0.0
