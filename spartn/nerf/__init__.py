@@ -5,8 +5,9 @@ Public API: :class:`FieldConfig`, :class:`Field` (``save``/``load``), :func:`fit
 :func:`fit_demo`, :func:`fit_many`, and :mod:`spartn.nerf.metrics` (``psnr``, ``ssim``).
 """
 
+from spartn.nerf.demo import fit_demo, fit_many
 from spartn.nerf.field import Field, FieldConfig, resolve_device
 from spartn.nerf.render import render
 from spartn.nerf.train import fit
 
-__all__ = ["Field", "FieldConfig", "fit", "render", "resolve_device"]
+__all__ = ["Field", "FieldConfig", "fit", "fit_demo", "fit_many", "render", "resolve_device"]

@@ -55,8 +55,10 @@ class FieldConfig:
     tv_every: int = 4
     tv_until: float = 0.8  # fraction of steps after which TV is switched off (fine detail last)
     alpha_init: float = 0.01
+    distortion: float = 0.0  # weight of the distortion loss (per ray, contracted distance / DENSITY_UNIT)
     weight_threshold: float = 1e-4  # skip colour lookups for samples whose weight is below this
     seed: int = 0
+    holdout_every: int = 0  # fit_demo holds out every k-th static-window step for the audit (0: none)
     max_seconds: float | None = None  # optional wall-clock cap (makes the result timing-dependent)
 
     def to_dict(self) -> dict:
@@ -108,6 +110,8 @@ class Field(torch.nn.Module):
         self.background = torch.nn.Parameter(torch.zeros(3, device=dev))
         o = config.occupancy_res
         self.register_buffer("occupancy", torch.ones(o, o, o, dtype=torch.bool, device=dev))
+        # Training-time record of the largest rendering weight each occupancy cell gave any ray (−1: unsampled).
+        self._cell_weight = torch.full((o * o * o,), -1.0, device=dev)
         # softplus(shift) · (one voxel of a 128 grid) gives alpha_init: empty space starts nearly transparent.
         a = torch.tensor(config.alpha_init, dtype=torch.float64)
         self.shift = float(torch.log(torch.expm1(-torch.log1p(-a))))
@@ -198,8 +202,58 @@ class Field(torch.nn.Module):
             rows = keep // n_samples
             c = self.rgb(y_flat.index_select(0, keep), viewdirs.index_select(0, rows))
             rgb = rgb.index_add(0, rows, c * w_flat.index_select(0, keep)[:, None])
+        if self.training and len(occ):
+            with torch.no_grad():
+                self._cell_weight.scatter_reduce_(0, cells.reshape(-1).index_select(0, occ),
+                                                  w_flat.detach().index_select(0, occ), "amax")
         opacity = weights.sum(-1, keepdim=True)
         return volrend.composite_background(rgb, opacity, torch.sigmoid(self.background)), weights
+
+    @torch.no_grad()
+    def render_rays_fast(self, rays: RayBundle, chunk: int = 16, stop_transmittance: float = 1e-3):
+        """Inference-only :meth:`render_rays` with early ray termination.
+
+        Samples are processed ``chunk`` at a time from the camera outwards; a ray stops once its
+        transmittance falls below ``stop_transmittance`` (what lies behind cannot change its colour by
+        more than that), so rays that hit the table near the camera never pay for the floor behind it.
+        Returns rgb (R, 3), depth (R,), opacity (R,).
+        """
+        cfg = self.config
+        t = sample_depths(rays.origins, rays.dirs, cfg.near, cfg.far, cfg.n_inner, cfg.n_outer)
+        n_rays, n_edges = t.shape
+        rgb = t.new_zeros(n_rays, 3)
+        depth = t.new_zeros(n_rays)
+        trans = t.new_ones(n_rays)
+        active = torch.arange(n_rays, device=t.device)
+        occ_grid = self.occupancy.reshape(-1)
+        for lo in range(0, n_edges - 1, chunk):
+            if len(active) == 0:
+                break
+            te = t.index_select(0, active)[:, lo:min(lo + chunk, n_edges - 1) + 1]  # (A, c+1)
+            o, d = rays.origins.index_select(0, active), rays.dirs.index_select(0, active)
+            y = contract(o[:, None, :] + te[..., None] * d[:, None, :])
+            s_delta = (y[:, 1:] - y[:, :-1]).norm(dim=-1) * DENSITY_UNIT
+            y_mid = 0.5 * (y[:, 1:] + y[:, :-1])
+            n_a, n_s = s_delta.shape
+            y_flat = y_mid.reshape(-1, 3)
+            occ = occ_grid[self.occupancy_cells(y_flat)].nonzero().squeeze(1)
+            if len(occ) == 0:
+                continue
+            sigma = s_delta.new_zeros(n_a * n_s).index_put((occ,), self.sigma(y_flat.index_select(0, occ)))
+            w = _weights(s_delta, sigma.reshape(n_a, n_s)) * trans.index_select(0, active)[:, None]
+            w_flat = w.reshape(-1)
+            keep = (w_flat > cfg.weight_threshold).nonzero().squeeze(1)
+            if len(keep):
+                rows = keep // n_s
+                c = self.rgb(y_flat.index_select(0, keep), rays.viewdirs.index_select(0, active.index_select(0, rows)))
+                rgb.index_add_(0, active.index_select(0, rows), c * w_flat.index_select(0, keep)[:, None])
+            t_mid = 0.5 * (te[:, 1:] + te[:, :-1])
+            depth.index_add_(0, active, (w * t_mid).sum(-1))
+            new_trans = trans.index_select(0, active) - w.sum(-1)
+            trans.index_copy_(0, active, new_trans)
+            active = active[new_trans > stop_transmittance]
+        rgb = rgb + trans[:, None] * torch.sigmoid(self.background)
+        return rgb, depth + trans * cfg.far, 1.0 - trans
 
     def render_rays(self, rays: RayBundle, jitter: torch.Tensor | None = None):
         """Render rays: rgb (R, 3) in [0, 1], depth (R,) expected camera depth in metres (the background
@@ -219,10 +273,17 @@ class Field(torch.nn.Module):
 
     @torch.no_grad()
     def update_occupancy(self, visible: torch.Tensor) -> None:
-        """Occupancy = seen by a training camera AND some node within one voxel has alpha > threshold."""
-        a = F.max_pool3d(self.voxel_alpha()[None, None], 3, stride=1, padding=1)
-        a = F.adaptive_max_pool3d(a, self.config.occupancy_res)[0, 0]
-        self.occupancy.copy_((a > self.config.occupancy_threshold) & visible)
+        """Prune empty space: a cell stays occupied if some training ray since the last update gave it a
+        rendering weight above ``occupancy_threshold`` (Plenoxels-style; empty space in front of surfaces
+        and unseen space behind them both fail this), or if no ray sampled it since (no evidence).
+        Cells outside every training frustum (``visible`` False) are never occupied."""
+        o = self.config.occupancy_res
+        w = self._cell_weight.reshape(o, o, o)
+        keep = torch.where(w >= 0, w > self.config.occupancy_threshold, self.occupancy)
+        # Dilate by one cell: trilinear lookups near a kept cell read its neighbours' nodes.
+        keep = F.max_pool3d(keep[None, None].float(), 3, stride=1, padding=1)[0, 0] > 0
+        self.occupancy.copy_(keep & visible & self.occupancy)
+        self._cell_weight.fill_(-1.0)
 
     @torch.no_grad()
     def upsample(self, resolution: int) -> None:

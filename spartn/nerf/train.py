@@ -15,8 +15,9 @@ import time
 import numpy as np
 import torch
 
-from spartn.nerf.field import Field, FieldConfig, resolve_device
+from spartn.nerf.field import DENSITY_UNIT, Field, FieldConfig, resolve_device
 from spartn.nerf.rays import camera_rays, inner_box, uncontract
+from spartn.nerf.volrend import distortion_loss
 
 HASH_VERSION = "nerf-1"
 
@@ -169,6 +170,7 @@ def fit(images, T_nerf_cam, K, mask=None, config: FieldConfig | None = None, dev
     y_all, sd_all, cell_all, vd_all = torch.cat(ys), torch.cat(sds), torch.cat(cells), torch.cat(vds)
     del ys, sds, cells, vds
 
+    field.train()
     opt = _optimizer(field, config, 1.0)
     mse_hist: list[torch.Tensor] = []
     steps_done = 0
@@ -183,10 +185,16 @@ def fit(images, T_nerf_cam, K, mask=None, config: FieldConfig | None = None, dev
             g["lr"] = g["base_lr"] * lr_scale
 
         idx = torch.randint(len(origins), (config.rays_per_step,), generator=gen, device=dev)
-        rgb, _ = field.composite(y_all[idx], sd_all[idx], vd_all[idx], cell_all[idx].long())
+        s_delta = sd_all[idx]
+        rgb, weights = field.composite(y_all[idx], s_delta, vd_all[idx], cell_all[idx].long())
         mse = torch.mean((rgb - target[idx]) ** 2)
+        loss = mse
+        if config.distortion > 0:
+            sd = s_delta / DENSITY_UNIT
+            s_mid = torch.cumsum(sd, dim=-1) - 0.5 * sd
+            loss = loss + config.distortion * distortion_loss(weights, s_mid, sd).mean()
         opt.zero_grad(set_to_none=True)
-        mse.backward()
+        loss.backward()
         if step % config.tv_every == 0 and step < config.tv_until * config.steps:
             add_tv_grad_(field.density, config.tv_density * config.tv_every)
             if config.tv_color > 0:
@@ -203,7 +211,6 @@ def fit(images, T_nerf_cam, K, mask=None, config: FieldConfig | None = None, dev
             break
     if bar is not None:
         bar.close()
-    field.update_occupancy(visible)
     field.quantise_()
     field.eval()
     field.info = {

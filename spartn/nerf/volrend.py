@@ -74,3 +74,23 @@ def composite_background(rgb: torch.Tensor, opacity: torch.Tensor, background: t
         rgb: (n_rays, 3) accumulated colour; opacity: (n_rays, 1); background: (3,) or (n_rays, 3).
     """
     return rgb + (1.0 - opacity) * background
+
+
+def distortion_loss(weights: torch.Tensor, s_mid: torch.Tensor, s_delta: torch.Tensor) -> torch.Tensor:
+    """mip-NeRF 360's distortion regulariser, per ray, in O(S) (pulls each ray's weights into one compact
+    surface instead of a fog spread along it)::
+
+        L = Σ_i Σ_j w_i w_j |m_i − m_j| + ⅓ Σ_i w_i² δ_i
+          = 2 Σ_i w_i (m_i W_{<i} − (wm)_{<i}) + ⅓ Σ_i w_i² δ_i
+
+    Args:
+        weights, s_mid (interval midpoints), s_delta (interval lengths): (R, S), in one distance unit.
+    Returns:
+        (R,) loss per ray.
+    """
+    w_before = torch.cumsum(weights, dim=-1) - weights
+    wm = weights * s_mid
+    wm_before = torch.cumsum(wm, dim=-1) - wm
+    inter = 2.0 * (weights * (s_mid * w_before - wm_before)).sum(-1)
+    intra = (weights.pow(2) * s_delta).sum(-1) / 3.0
+    return inter + intra

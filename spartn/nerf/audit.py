@@ -1,0 +1,191 @@
+"""Fidelity audit and benchmark of demo fields (Algorithm 1 line 17: how good is ``Ĩ_k``?).
+
+Two numbers per field, gripper region excluded (mask M):
+  (a) *held-out*: frames of the static window the field was not trained on (``FieldConfig.holdout_every``),
+      against the recorded images;
+  (b) *perturbed*: SPARTN perturbations ε (Eq. 7: Euler angles ~ U(±α), translation ~ U(±β), α = 0.2 rad,
+      β = 3 mm in sim) of the training poses, ``T_world_camtilde = T_world_ee @ ε @ T_ee_cam``, against the
+      simulator's oracle render of the same static scene at the same pose (robot hidden).
+Fields whose perturbed (else held-out) PSNR is below a floor are flagged so augmentation can skip or warn.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+from spartn.geometry import sample_noise
+from spartn.nerf.demo import field_path, fit_demo
+from spartn.nerf.field import Field, FieldConfig
+from spartn.nerf.metrics import psnr, ssim
+from spartn.nerf.render import render
+
+PSNR_FLOOR = 25.0
+
+
+def perturbed_cameras(demo, camera, steps, rng: np.random.Generator, per_step: int, alpha: float,
+                      beta: float) -> np.ndarray:
+    """(len(steps) · per_step, 4, 4) perturbed camera poses ``T_world_ee @ ε @ T_ee_cam`` (DESIGN §2)."""
+    steps = np.repeat(np.asarray(steps, int), per_step)
+    eps = sample_noise(rng, len(steps), alpha, beta)
+    return demo.T_world_ee[steps] @ eps @ camera.T_ee_cam
+
+
+def oracle_renderer(demo, camera):
+    """A function T_world_cam (B, 4, 4) → rgb (B, H, W, 3) rendering the demo's static scene, or None when
+    ``spartn.sim`` or the demo's ``scene`` attribute is unavailable. Returns (render_fn, close_fn)."""
+    scene_attrs = demo.attrs.get("scene")
+    if not scene_attrs:
+        return None, lambda: None
+    try:
+        from spartn.sim.scene import GraspScene, SceneConfig
+    except ImportError:
+        return None, lambda: None
+    attrs = json.loads(scene_attrs) if isinstance(scene_attrs, str) else scene_attrs
+    cfg = SceneConfig.from_dict(attrs.get("config"))
+    cfg = SceneConfig.from_dict({**cfg.to_dict(), "height": camera.height, "width": camera.width})
+    scene = GraspScene.from_scene_attrs(attrs, cfg)
+    return (lambda T: scene.render_wrist(T)[0]), scene.close
+
+
+def audit_field(field: Field, demo, camera, gripper_mask, alpha: float = 0.2, beta: float = 0.003,
+                per_step: int = 2, seed: int = 0, oracle=None) -> dict:
+    """PSNR/SSIM of one field on its held-out frames and at SPARTN perturbations (oracle permitting)."""
+    H, W = camera.height, camera.width
+    out: dict = {"demo": demo.name}
+    held = field.info.get("heldout_steps", [])
+    if held:
+        r, _ = render(field, demo.T_world_cam(camera)[held], camera.K, H, W)
+        out["psnr_heldout"] = psnr(r, demo.images[held], gripper_mask)
+        out["ssim_heldout"] = ssim(r, demo.images[held], gripper_mask)
+    if oracle is not None:
+        train = field.info.get("train_steps") or demo.static_window().tolist()
+        rng = np.random.default_rng(np.random.SeedSequence([seed, int(demo.name.rsplit("_", 1)[1])]))
+        T = perturbed_cameras(demo, camera, train, rng, per_step, alpha, beta)
+        r, _ = render(field, T, camera.K, H, W)
+        o = oracle(T)
+        out["psnr_perturbed"] = psnr(r, o, gripper_mask)
+        out["ssim_perturbed"] = ssim(r, o, gripper_mask)
+    return out
+
+
+def _mean(rows, key):
+    vals = [r[key] for r in rows if r.get(key) is not None]
+    return float(np.mean(vals)) if vals else None
+
+
+def audit_fields(dataset_path, nerfs_dir, demos: list[int] | None = None, alpha: float = 0.2, beta: float = 0.003,
+                 per_step: int = 2, psnr_floor: float = PSNR_FLOOR, seed: int = 0, device=None,
+                 write: bool = True) -> dict:
+    """Audit every ``nerfs_dir/demo_<i>.field`` of a dataset; writes ``nerfs_dir/audit.json`` (atomic).
+
+    Returns ``{"fields": [per-demo rows], "flagged": [names], "psnr_heldout_mean", "ssim_heldout_mean",
+    "psnr_perturbed_mean", "ssim_perturbed_mean", "psnr_floor", "alpha", "beta"}``.
+    """
+    from spartn.data import demo_key, demo_names, load_demos
+
+    nerfs_dir = Path(nerfs_dir)
+    names = demo_names(dataset_path) if demos is None else [demo_key(i) for i in demos]
+    names = [n for n in names if field_path(nerfs_dir, n).exists()]
+    if not names:
+        from spartn.cli import SpartnInputError
+
+        raise SpartnInputError(f"no demo_<i>.field files for {dataset_path} in {nerfs_dir}")
+    rows = []
+    for name in names:
+        demos_, meta = load_demos(dataset_path, [name], check=False)
+        demo = demos_[0]
+        field = Field.load(field_path(nerfs_dir, name), device=device)
+        oracle, close = oracle_renderer(demo, meta.camera)
+        try:
+            row = audit_field(field, demo, meta.camera, meta.gripper_mask, alpha, beta, per_step, seed, oracle)
+        finally:
+            close()
+        score = row.get("psnr_perturbed", row.get("psnr_heldout"))
+        row["flagged"] = bool(score is not None and score < psnr_floor)
+        rows.append(row)
+    report = {
+        "fields": rows,
+        "flagged": [r["demo"] for r in rows if r["flagged"]],
+        "psnr_heldout_mean": _mean(rows, "psnr_heldout"),
+        "ssim_heldout_mean": _mean(rows, "ssim_heldout"),
+        "psnr_perturbed_mean": _mean(rows, "psnr_perturbed"),
+        "ssim_perturbed_mean": _mean(rows, "ssim_perturbed"),
+        "psnr_floor": psnr_floor,
+        "alpha": alpha,
+        "beta": beta,
+    }
+    if write:
+        tmp = nerfs_dir / f"audit.json.tmp-{os.getpid()}"
+        tmp.write_text(json.dumps(report, indent=2))
+        os.replace(tmp, nerfs_dir / "audit.json")
+    return report
+
+
+def bench_nerf(n_demos: int = 10, data=None, config: FieldConfig | None = None, device=None, threads=None,
+               seed: int = 0, workdir=None, quiet: bool = True) -> dict:
+    """``spartn bench nerf``: fit ``n_demos`` benchmark demos (held-out frames left out), audit them,
+    time batched rendering. Demos come from ``data`` or are collected with ``spartn.sim.collect``.
+    """
+    import tempfile
+
+    import torch
+
+    from spartn.data import demo_names, load_demos
+
+    if threads is not None:
+        torch.set_num_threads(int(threads))
+    config = config or FieldConfig(holdout_every=4)
+    tmpdir = tempfile.TemporaryDirectory(prefix="spartn-bench-nerf-") if workdir is None else None
+    work = Path(workdir or tmpdir.name)
+    try:
+        if data is None:
+            from spartn.sim.collect import collect
+
+            data = collect("train", episodes=n_demos, seed=seed, out=work / "demos.hdf5", quiet=True)
+        names = demo_names(data)[:n_demos]
+        fit_seconds, steps_done, rows, fps = [], [], [], []
+        for name in names:
+            demos_, meta = load_demos(data, [name], check=False)
+            demo, cam = demos_[0], meta.camera
+            t0 = time.perf_counter()
+            field = fit_demo(demo, cam, meta.gripper_mask, config, device=device, quiet=quiet)
+            fit_seconds.append(time.perf_counter() - t0)
+            steps_done.append(field.info["steps"])
+            field.save(field_path(work, name))
+            oracle, close = oracle_renderer(demo, cam)
+            try:
+                rows.append(audit_field(field, demo, cam, meta.gripper_mask, seed=seed, oracle=oracle))
+            finally:
+                close()
+            T = perturbed_cameras(demo, cam, demo.static_window(), np.random.default_rng(seed), 4, 0.2, 0.003)
+            T = np.resize(T, (64, 4, 4))
+            render(field, T[:2], cam.K, cam.height, cam.width)  # warm-up
+            t0 = time.perf_counter()
+            render(field, T, cam.K, cam.height, cam.width)
+            fps.append(len(T) / (time.perf_counter() - t0))
+        dev = str(field.device)
+        return {
+            "demos": len(names),
+            "fit_seconds_median": statistics.median(fit_seconds),
+            "fit_seconds": fit_seconds,
+            "steps": config.steps,
+            "psnr_heldout_mean": _mean(rows, "psnr_heldout"),
+            "ssim_heldout_mean": _mean(rows, "ssim_heldout"),
+            "psnr_perturbed_mean": _mean(rows, "psnr_perturbed"),
+            "ssim_perturbed_mean": _mean(rows, "ssim_perturbed"),
+            "render_fps": statistics.median(fps),
+            "device": dev if dev != "cuda" else f"cuda ({torch.cuda.get_device_name()})",
+            "threads": torch.get_num_threads(),
+            "cpu_count": os.cpu_count(),
+            "load_average_1min": os.getloadavg()[0],
+            "config": config.to_dict(),
+        }
+    finally:
+        if tmpdir is not None:
+            tmpdir.cleanup()
