@@ -232,6 +232,134 @@ def bench_collect(
 
 # ------------------------------------------------------------------------------------- nerf (issue 4)
 # --- nerf commands ---
+def _nerf_config(steps_budget: int | None, holdout: int, seed: int):
+    from spartn.nerf import FieldConfig
+
+    kw = {"holdout_every": holdout, "seed": seed}
+    if steps_budget is not None:
+        kw["steps"] = steps_budget
+    return FieldConfig(**kw)
+
+
+@app.command("fit-nerf")
+def fit_nerf(
+    dataset: Annotated[Path | None, typer.Argument(help="A DESIGN §3 dataset (omit with --transforms).")] = None,
+    demos: Annotated[str | None, typer.Option(help="Demo indices, e.g. 0-9 or 1,4 (default all).")] = None,
+    out: Annotated[Path, typer.Option(help="Output folder (dataset) or field file (--transforms).")] = Path("nerfs"),
+    transforms: Annotated[Path | None, typer.Option(help="A nerfstudio/instant-ngp transforms.json.")] = None,
+    workers: Annotated[int, typer.Option(help="Local processes (each fit gets cpu_count/workers threads).")] = 1,
+    ray: Annotated[str | None, typer.Option("--ray", help="Run on Ray: 'local' or a cluster ADDRESS.")] = None,
+    device: Annotated[str | None, typer.Option(help="cpu, cuda, cuda:1 … (default: CUDA if available).")] = None,
+    steps: Annotated[str | None, typer.Option(help="Demo step range A-B to train on (default: static window).")] = None,
+    iters: Annotated[int | None, typer.Option(help="Optimisation steps per field (default FieldConfig.steps).")] = None,
+    holdout: Annotated[int, typer.Option(help="Hold out every k-th static-window frame for audit-nerf (0: none).")] = 0,
+    seed: Annotated[int, typer.Option(help="Training seed.")] = 0,
+    quiet: Annotated[bool, typer.Option(help="No progress bars.")] = False,
+):
+    """Fit one radiance field per demo (Alg. 1 line 4), cached per demo; or one field from a transforms.json."""
+    config = _nerf_config(iters, holdout, seed)
+    if transforms is not None:
+        from spartn.data.transforms_json import read_transforms
+        from spartn.nerf import fit
+
+        views = read_transforms(transforms)
+        field = fit(views.images, views.T_nerf_cam, views.K, views.mask, config, device=device, quiet=quiet)
+        path = field.save(out if out.suffix else out.with_suffix(".field"))
+        typer.echo(f"wrote {path} ({field.info['fit_seconds']:.1f} s, train PSNR {field.info['train_psnr']:.1f} dB)")
+        return
+    if dataset is None:
+        raise SpartnInputError("give a dataset file or --transforms")
+    from spartn.nerf import fit_many
+
+    step_list = parse_range(steps)
+    paths = fit_many(dataset, parse_range(demos), out, config, workers=workers, ray_address=ray, quiet=quiet,
+                     device=device, steps=step_list)
+    typer.echo(f"wrote {len(paths)} fields to {out}")
+
+
+@app.command("render-nerf")
+def render_nerf(
+    field: Annotated[Path, typer.Argument(help="A .field file from fit-nerf.")],
+    transforms: Annotated[Path, typer.Option(help="transforms.json whose frame poses to render.")],
+    out: Annotated[Path, typer.Option(help="Output folder: one PNG per frame, named as the frame.")] = Path("renders"),
+    device: Annotated[str | None, typer.Option(help="cpu, cuda … (default: CUDA if available).")] = None,
+):
+    """Render every frame pose of a transforms.json into OUT under the frame's file name (nerfstudio eval)."""
+    import os
+
+    import imageio.v3 as iio
+
+    from spartn.data.transforms_json import read_transforms
+    from spartn.nerf import Field, render
+
+    if not field.exists():
+        raise SpartnInputError(f"{field}: no such field file")
+    views = read_transforms(transforms, load_images=False)
+    f = Field.load(field, device=device)
+    meta = json.loads((transforms if transforms.is_file() else transforms / "transforms.json").read_text())
+    H, W = int(meta["h"]), int(meta["w"])
+    rgb, _ = render(f, views.T_nerf_cam, views.K, H, W)
+    out.mkdir(parents=True, exist_ok=True)
+    for name, img in zip(views.names, rgb, strict=True):
+        target = out / (name if Path(name).suffix else f"{name}.png")
+        tmp = target.with_name(f".{target.stem}.tmp-{os.getpid()}{target.suffix}")
+        iio.imwrite(tmp, img)
+        os.replace(tmp, target)
+    typer.echo(f"wrote {len(rgb)} images to {out}")
+
+
+@app.command("audit-nerf")
+def audit_nerf(
+    dataset: Annotated[Path, typer.Argument(help="The dataset the fields were fitted on.")],
+    nerfs: Annotated[Path, typer.Option(help="Folder of demo_<i>.field files.")],
+    demos: Annotated[str | None, typer.Option(help="Demo indices (default: every field present).")] = None,
+    floor: Annotated[float, typer.Option(help="Flag fields below this PSNR (dB).")] = 25.0,
+    alpha: Annotated[float, typer.Option(help="Rotation bound α (rad) of the perturbations.")] = 0.2,
+    beta: Annotated[float, typer.Option(help="Translation bound β (m) of the perturbations.")] = 0.003,
+    device: Annotated[str | None, typer.Option(help="cpu, cuda … (default: CUDA if available).")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the report as JSON.")] = False,
+):
+    """PSNR/SSIM of each field on held-out frames and at SPARTN perturbations vs the oracle; writes audit.json."""
+    from spartn.nerf.audit import audit_fields
+
+    report = audit_fields(dataset, nerfs, parse_range(demos), alpha=alpha, beta=beta, psnr_floor=floor,
+                          device=device)
+    if as_json:
+        typer.echo(json.dumps(report))
+        return
+
+    def fmt(v):
+        return "-" if v is None else f"{v:.2f}"
+
+    for r in report["fields"]:
+        typer.echo(f"{r['demo']}: held-out PSNR {fmt(r.get('psnr_heldout'))} SSIM {fmt(r.get('ssim_heldout'))}, "
+                   f"perturbed PSNR {fmt(r.get('psnr_perturbed'))} SSIM {fmt(r.get('ssim_perturbed'))}"
+                   + ("  FLAGGED" if r["flagged"] else ""))
+    typer.echo(f"mean: held-out {fmt(report['psnr_heldout_mean'])} dB, perturbed {fmt(report['psnr_perturbed_mean'])}"
+               f" dB; {len(report['flagged'])} flagged below {floor} dB; wrote {nerfs / 'audit.json'}")
+
+
+@bench_app.command("nerf")
+def bench_nerf_cmd(
+    demos: Annotated[int, typer.Option(help="Benchmark demos to fit.")] = 10,
+    data: Annotated[Path | None, typer.Option(help="Use this dataset instead of collecting demos.")] = None,
+    iters: Annotated[int | None, typer.Option(help="Optimisation steps per field.")] = None,
+    threads: Annotated[int | None, typer.Option(help="torch threads (default: torch's choice).")] = None,
+    device: Annotated[str | None, typer.Option(help="cpu, cuda … (default: CUDA if available).")] = None,
+    seed: Annotated[int, typer.Option(help="Collection and training seed.")] = 0,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+):
+    """Fit time, held-out/perturbed PSNR+SSIM and batched render speed of demo fields."""
+    from spartn.nerf.audit import bench_nerf
+
+    result = bench_nerf(demos, data=data, config=_nerf_config(iters, 4, seed), device=device, threads=threads,
+                        seed=seed)
+    if as_json:
+        typer.echo(json.dumps(result))
+        return
+    for k, v in result.items():
+        if k not in ("config", "fit_seconds"):
+            typer.echo(f"{k}: {v}")
 # --- end nerf ---
 
 # --------------------------------------------------------------------------------- augment (issue 5)
@@ -423,6 +551,104 @@ def bench_policy_cmd(
 
 # ----------------------------------------------------------------------------------- poses (issue 7)
 # --- poses commands ---
+@app.command("poses")
+def poses_cmd(
+    file: Annotated[Path, typer.Argument(help="A DESIGN §3 dataset.")],
+    demo: Annotated[int, typer.Option(help="Demo index.")] = 0,
+    noise_mm: Annotated[float, typer.Option(help="Corrupt calibration centres by this many mm (verification).")] = 0.0,
+    noise_deg: Annotated[float, typer.Option(help="Corrupt calibration rotations by this many degrees.")] = 0.0,
+    matcher: Annotated[str, typer.Option(help="COLMAP matcher: sequential or exhaustive.")] = "sequential",
+    upsample: Annotated[int, typer.Option(help="Upsample frames by this factor before SIFT.")] = 2,
+    seed: Annotated[int, typer.Option(help="Seed of COLMAP and of the pose noise.")] = 0,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+):
+    """COLMAP poses of one demo aligned to calibration (App. C.2): registered frames, beta, pose errors."""
+    from spartn.data import load_demos
+    from spartn.data.schema import demo_key
+    from spartn.poses.colmap import MATCHERS
+    from spartn.poses.report import pose_report
+
+    if matcher not in MATCHERS:
+        raise SpartnInputError(f"--matcher must be one of {', '.join(MATCHERS)}, got {matcher!r}")
+    if noise_mm < 0 or noise_deg < 0:
+        raise SpartnInputError("--noise-mm and --noise-deg must be >= 0")
+    demos, meta = load_demos(file, [demo_key(demo)])
+    r = pose_report(demos[0], meta.camera, meta.gripper_mask, noise_mm=noise_mm, noise_deg=noise_deg, seed=seed,
+                    matcher=matcher, upsample=upsample, path=file)
+    if as_json:
+        typer.echo(json.dumps(r))
+        return
+    typer.echo(f"{file}: {r['demo']}: registered {r['registered']}/{r['frames']} frames, beta {r['beta']:.4g}, "
+               f"centres {r['center_error_mm_mean']:.2f} mm, rotations {r['rotation_error_deg_mean']:.2f} deg "
+               f"(calibration noise {noise_mm:g} mm / {noise_deg:g} deg)")
+
+
+@app.command("estimate-mask")
+def estimate_mask_cmd(
+    file: Annotated[Path, typer.Argument(help="A DESIGN §3 dataset.")],
+    out: Annotated[Path | None, typer.Option(help="Write the estimated mask as a PNG (255 = gripper).")] = None,
+    demos: Annotated[str | None, typer.Option(help="Demo range, e.g. 0-9 (default all).")] = None,
+    dilate: Annotated[int, typer.Option(help="Grow the estimated mask by this many pixels.")] = 1,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+):
+    """Estimate the gripper mask from the frames (steady pixels while the scene moves); IoU vs the file's mask."""
+    import os
+
+    import numpy as np
+
+    from spartn.poses.mask import estimate_mask_file
+
+    if dilate < 0:
+        raise SpartnInputError("--dilate must be >= 0")
+    r = estimate_mask_file(file, parse_range(demos), dilate=dilate)
+    if out is not None:
+        import imageio.v3 as iio
+
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_name(f"{out.name}.tmp-{os.getpid()}.png")
+        iio.imwrite(tmp, (np.asarray(r["mask"], bool) * 255).astype(np.uint8))
+        os.replace(tmp, out)
+    summary = {k: v for k, v in r.items() if k != "mask"} | {"out": None if out is None else str(out)}
+    if as_json:
+        typer.echo(json.dumps(summary))
+        return
+    typer.echo(f"{file}: estimated gripper mask from {r['frames']} frames of {r['demos']} demos: "
+               f"{r['pixels']} px, IoU {r['iou']:.3f} with /spartn/gripper_mask ({r['reference_pixels']} px)"
+               + (f"; wrote {out}" if out else ""))
+
+
+@bench_app.command("poses")
+def bench_poses_cmd(
+    data: Annotated[Path | None, typer.Option(help="Benchmark demos (default: synthetic textured scenes).")] = None,
+    demos: Annotated[str | None, typer.Option(help="Demo range of --data, e.g. 0-3.")] = None,
+    synthetic: Annotated[int, typer.Option(help="Synthetic scenes when no --data.")] = 2,
+    frames: Annotated[int, typer.Option(help="Frames per synthetic demo.")] = 14,
+    scan: Annotated[int, typer.Option(help="Pre-demo scan views per synthetic demo (§5.1).")] = 0,
+    noise_mm: Annotated[float, typer.Option(help="Calibration centre noise (mm).")] = 5.0,
+    noise_deg: Annotated[float, typer.Option(help="Calibration rotation noise (degrees).")] = 1.0,
+    nerf_steps: Annotated[int, typer.Option(help="Field training steps (0 = poses only).")] = 500,
+    perturb: Annotated[int, typer.Option(help="SPARTN perturbations rendered per demo.")] = 16,
+    matcher: Annotated[str, typer.Option(help="COLMAP matcher: sequential or exhaustive.")] = "sequential",
+    seed: Annotated[int, typer.Option(help="Seed.")] = 0,
+    device: Annotated[str | None, typer.Option(help="Torch device for the fields (default: auto).")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+):
+    """COLMAP vs exact vs noisy calibration poses: registration, centre error, NeRF PSNR on SPARTN perturbations."""
+    from spartn.poses.report import bench_poses
+
+    r = bench_poses(path=data, demos=parse_range(demos), n_synthetic=synthetic, n_frames=frames, n_scan=scan,
+                    noise_mm=noise_mm, noise_deg=noise_deg, nerf_steps=nerf_steps, n_perturb=perturb, seed=seed,
+                    matcher=matcher, device=device, quiet=not sys.stderr.isatty())
+    if as_json:
+        typer.echo(json.dumps(r))
+        return
+    m = r["mean"]
+    line = (f"{r['source']}: {len(r['demos'])} demos, registered {100 * m['registered_fraction']:.0f}%, "
+            f"centres {m['center_error_mm_mean']:.2f} mm, rotations {m['rotation_error_deg_mean']:.2f} deg")
+    if "psnr_colmap" in m:
+        line += (f"; PSNR exact {m['psnr_exact']:.2f} / colmap {m['psnr_colmap']:.2f} / "
+                 f"noisy {m['psnr_noisy']:.2f} dB")
+    typer.echo(line)
 # --- end poses ---
 
 # ----------------------------------------------------------------------------- experiments (issue 8)
