@@ -23,6 +23,7 @@ AT_GRASP_ROT = 0.05
 ON_LINE_POS = 0.006
 ON_LINE_ROT = 0.06
 TABLE_CLEARANCE = 0.001
+STALL_STEPS = 3
 
 
 def _rz(theta: float) -> np.ndarray:
@@ -45,7 +46,7 @@ class Expert:
     """Re-planning antipodal-grasp expert: ``act(scene) -> (7,)`` normalised action (DESIGN §2)."""
 
     def __init__(self, standoff: float = STANDOFF, max_step_pos: float = MAX_STEP_POS,
-                 max_step_rot: float = MAX_STEP_ROT, check_ik: int = 6):
+                 max_step_rot: float = MAX_STEP_ROT, check_ik: int = 30):
         self.standoff = standoff
         self.max_step_pos = max_step_pos
         self.max_step_rot = max_step_rot
@@ -53,11 +54,17 @@ class Expert:
         self._grasp_key = None
         self._T_obj_grasp: np.ndarray | None = None
         self._T_world_obj_at_plan: np.ndarray | None = None
+        self._banned: list[np.ndarray] = []
+        self._last_error: float | None = None
+        self._stalls = 0
 
     def reset(self) -> None:
         self._grasp_key = None
         self._T_obj_grasp = None
         self._T_world_obj_at_plan = None
+        self._banned = []
+        self._last_error = None
+        self._stalls = 0
 
     # ------------------------------------------------------------------ grasp choice
     def choose_grasp(self, scene) -> np.ndarray | None:
@@ -81,6 +88,11 @@ class Expert:
             feasible = np.minimum(zmin_grasp, zmin_pre) > TABLE_TOP_Z + TABLE_CLEARANCE
             if not feasible.any():
                 return None
+        for T_banned in self._banned:  # grasps the arm could not get to (joint limits on the way)
+            feasible &= np.linalg.norm(G[:, :3, 3] - T_banned[:3, 3], axis=1) + np.linalg.norm(
+                G[:, :3, :3] - T_banned[:3, :3], axis=(1, 2)) > 1e-3
+        if not feasible.any():
+            return None
         idx = np.flatnonzero(feasible)
         R_rel = np.einsum("ji,gjk->gik", T_world_ee[:3, :3], Tw[idx, :3, :3])
         angle = Rotation.from_matrix(R_rel).magnitude()
@@ -100,11 +112,25 @@ class Expert:
             or max(pose_error(self._T_world_obj_at_plan, T_world_obj)[0], 0.0) > 0.005
             or pose_error(self._T_world_obj_at_plan, T_world_obj)[1] > 0.05
         )
-        if key != self._grasp_key or moved or self._T_obj_grasp is None:
+        if key != self._grasp_key:
+            self.reset()
+        if moved or self._T_obj_grasp is None or self._stalls >= STALL_STEPS:
+            if self._stalls >= STALL_STEPS and self._T_obj_grasp is not None:
+                self._banned.append(self._T_obj_grasp)
             self._T_obj_grasp = self.choose_grasp(scene)
             self._grasp_key = key
             self._T_world_obj_at_plan = T_world_obj
+            self._stalls, self._last_error = 0, None
         return self._T_obj_grasp
+
+    def _track_progress(self, error: float) -> None:
+        """Count steps that got less than a third of a step closer to the waypoint (``error`` in units of the
+        step bounds; a free step removes ≥ 1 unit): the arm is stuck, e.g. the IK is at a joint limit."""
+        if self._last_error is not None and error > self._last_error - 0.3:
+            self._stalls += 1
+        else:
+            self._stalls = 0
+        self._last_error = error
 
     # ------------------------------------------------------------------ acting
     def target(self, scene) -> tuple[np.ndarray | None, bool]:
@@ -134,6 +160,8 @@ class Expert:
         if close:
             return encode_action(np.eye(4), GRIPPER_CLOSE, scene.action_scale)
         T_ee_target = invert(scene.ee_pose()) @ T_world_target
+        pos_err, rot_err = pose_error(scene.ee_pose(), T_world_target)
+        self._track_progress(pos_err / self.max_step_pos + rot_err / self.max_step_rot)
         T_ee_eedes = step_towards(T_ee_target, self.max_step_pos, self.max_step_rot)
         action, _ = clip_action(encode_action(T_ee_eedes, GRIPPER_OPEN, scene.action_scale))
         return action

@@ -20,9 +20,9 @@ import numpy as np
 from spartn.geometry import make_pose, pos_quat_from_pose, pose_from_pos_quat
 from spartn.sim.objects import ObjectSpec, _mesh_vertices
 
-GRASP_CACHE_VERSION = 10
+GRASP_CACHE_VERSION = 11
 #: Half-angle of the friction cone used to accept antipodal pairs (radians).
-FRICTION_CONE = np.deg2rad(30.0)
+FRICTION_CONE = np.deg2rad(38.0)
 AXES_PER_POINT = 4
 MAX_PAIRS = 250
 MAX_GRASPS = 3000

@@ -135,8 +135,9 @@ def _mesh_vertices(path: str) -> np.ndarray:
     return Rotation.from_euler("xyz", geo.rpy).apply(v) + np.asarray(geo.xyz)
 
 
-#: random_urdfs whose mesh is broken in pybullet_data (168.obj has only NaN vertices): left out of the sets.
-BROKEN_RANDOM_URDFS = frozenset({168})
+#: random_urdfs left out of the sets: 168.obj has only NaN vertices; 295, 297, 602 and 824 are flat sheets
+#: (< 2 mm thick, ≤ 1.7 cm wide) that no parallel gripper can pick up from a table.
+BROKEN_RANDOM_URDFS = frozenset({168, 295, 297, 602, 824})
 
 #: random_urdfs are procedural blobs up to 9 × 9 × 21 cm (typically 3.3 × 9.2 × 12 cm), wider than the 8 cm
 #: Panda opening across their middle side; they are scaled (never enlarged) so the middle side is ≤ 6 cm and

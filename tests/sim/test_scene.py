@@ -140,7 +140,9 @@ def test_from_scene_attrs_rebuilds_the_static_scene(scene, duck):
 
 def test_object_sets():
     train, held, ood = (resolve_objects(s) for s in ("train", "heldout-id", "heldout-ood"))
-    assert len(train) == 899 and len(held) == 100  # random_168's mesh is NaN in pybullet_data
+    # random_168's mesh is NaN and 295, 297, 602, 824 are flat sheets in pybullet_data: left out.
+    assert len(train) == 895 and len(held) == 100
+    assert not {"random_168", "random_295", "random_602"} & {o.name for o in train}
     assert not {o.name for o in train} & {o.name for o in held}
     assert {"duck", "teddy", "mug", "soccerball", "lego", "jenga", "torus", "cube", "sphere"} <= {o.name for o in ood}
     with pytest.raises(ValueError):
