@@ -26,6 +26,9 @@ import numpy as np
 from spartn.geometry import invert
 
 MATCHERS = ("sequential", "exhaustive")
+#: A calibration-initialised frame needs this many triangulated points to count as registered
+#: (COLMAP's own ``abs_pose_min_num_inliers`` for incremental registration is 30).
+MIN_POINTS_PER_IMAGE = 30
 
 
 @dataclass
@@ -129,6 +132,41 @@ def _pipeline_options(pycolmap, K_fixed: bool, seed: int):
     return opts
 
 
+def _triangulate_and_adjust(pycolmap, database: Path, root: Path, T_world_cam: dict, options, K_fixed: bool):
+    """COLMAP point triangulation from given poses + global bundle adjustment (poses, points; K fixed if known)."""
+    with pycolmap.Database.open(database) as db:
+        cameras, images = db.read_all_cameras(), db.read_all_images()
+    model = pycolmap.Reconstruction()
+    for camera in cameras:
+        model.add_camera_with_trivial_rig(camera)
+    for image in images:
+        T_cam_world = invert(T_world_cam[image.name])
+        model.add_image_with_trivial_frame(
+            pycolmap.Image(name=image.name, camera_id=image.camera_id, image_id=image.image_id),
+            pycolmap.Rigid3d(T_cam_world[:3]),
+        )
+    out = root / "triangulated"
+    out.mkdir(exist_ok=True)
+    model = pycolmap.triangulate_points(model, database, root / "images", out, options=options)
+    ba = pycolmap.BundleAdjustmentOptions()
+    ba.refine_focal_length = not K_fixed
+    ba.refine_extra_params = False
+    ba.refine_principal_point = False
+    ba.print_summary = False
+    ba.ceres.loss_function_type = pycolmap.LossFunctionType.CAUCHY
+    ba.ceres.solver_options.num_threads = 1
+    for _ in range(2):  # the second pass starts from the first's optimum (cheap, tightens convergence)
+        pycolmap.bundle_adjustment(model, ba)
+    # Frames that see few triangulated points are barely constrained (bundle adjustment lets them drift):
+    # they do not count as registered, as an incremental mapper would not have registered them either.
+    for image in list(model.images.values()):
+        if image.num_points3D < MIN_POINTS_PER_IMAGE and image.has_pose:
+            model.deregister_frame(image.frame_id)
+    if model.num_points3D() == 0:
+        raise ColmapError("COLMAP triangulated no point from the calibration poses (too few verified matches)")
+    return model
+
+
 def colmap_poses(
     images: np.ndarray,
     K: np.ndarray | None = None,
@@ -139,6 +177,8 @@ def colmap_poses(
     seed: int = 0,
     upsample: int = 2,
     overlap: int = 10,
+    init_poses: np.ndarray | None = None,
+    init_poses_scan: np.ndarray | None = None,
     verbose: bool = False,
 ) -> ColmapResult:
     """Structure-from-motion poses of a demo's frames (and its scan views) with pycolmap (Alg. 1 line 5).
@@ -155,6 +195,12 @@ def colmap_poses(
         seed: seeds COLMAP's RANSAC and mapper; with one thread the result is reproducible.
         upsample: integer factor applied (bicubic) before SIFT; K is scaled accordingly.
         overlap: sequential matching window.
+        init_poses: (N, 4, 4) optional calibration ``T_world_cam`` of the frames (``init_poses_scan`` (S, 4, 4)
+            of the scan views). Given → instead of incremental mapping, COLMAP triangulates its verified
+            matches from these poses and bundle-adjusts poses and points (robust Cauchy loss): the
+            *calibration-initialised* model, immune to the near-planar-tabletop ambiguity that can send
+            incremental mapping into a self-consistent but wrong reconstruction. Frames whose points do not
+            triangulate keep no pose (unregistered).
         verbose: let COLMAP log (glog INFO) to stderr.
     Returns:
         :class:`ColmapResult` of the largest model. Raises :class:`ColmapError` if none was built.
@@ -212,11 +258,17 @@ def colmap_poses(
                                       verification_options=verification, device=pycolmap.Device.cpu)
         sparse = root / "sparse"
         sparse.mkdir(exist_ok=True)
-        models = pycolmap.incremental_mapping(database, root / "images", sparse,
-                                              options=_pipeline_options(pycolmap, K is not None, seed))
-        if not models:
-            raise ColmapError(f"COLMAP built no model from {len(names)} images (too few verified matches)")
-        model = max(models.values(), key=lambda r: (r.num_reg_images(), r.num_points3D()))
+        options = _pipeline_options(pycolmap, K is not None, seed)
+        if init_poses is None:
+            models = pycolmap.incremental_mapping(database, root / "images", sparse, options=options)
+            if not models:
+                raise ColmapError(f"COLMAP built no model from {len(names)} images (too few verified matches)")
+            model = max(models.values(), key=lambda r: (r.num_reg_images(), r.num_points3D()))
+        else:
+            init = np.concatenate([np.asarray(init_poses_scan).reshape(-1, 4, 4) if len(scan) else
+                                   np.zeros((0, 4, 4)), np.asarray(init_poses, np.float64)])
+            model = _triangulate_and_adjust(pycolmap, database, root, dict(zip(names, init, strict=True)),
+                                            options, K is not None)
         poses = {}
         for image in model.images.values():
             if image.has_pose:

@@ -71,6 +71,9 @@ class PoseSolution:
     colmap: ColmapResult | None = None
     scan_T_nerf_cam: np.ndarray | None = None
     attempts: int = 0
+    #: ``"incremental"`` (COLMAP's own SfM, the paper's path) or ``"calibrated"`` (COLMAP triangulation + bundle
+    #: adjustment started from the calibration poses, used when incremental mapping fails the checks).
+    colmap_mode: str | None = None
 
     def T_nerf_world_at(self, step: int) -> np.ndarray:
         """(4, 4) world → field transform for demo step ``step``: its own Eq. 10 frame if registered, else the mean."""
@@ -113,21 +116,28 @@ def check_alignment(alignment: Alignment, registered: int, total: int) -> str | 
     return None
 
 
-def _colmap_attempt(images, T_world_cam, camera, gripper_mask, scan, matcher, seed, upsample):
-    """One COLMAP run + alignment; returns (result, alignment, reason-or-None)."""
-    try:
-        result = colmap_poses(images, K=camera.K, mask=gripper_mask, matcher=matcher, scan_images=scan,
-                              seed=seed, upsample=upsample)
-    except ColmapError as err:
-        return None, None, str(err)
-    n_reg = result.num_registered
+def trusted_alignment(T_world_cam: np.ndarray, result) -> tuple[Alignment | None, str | None]:
+    """Align a COLMAP result to calibration and judge it: (alignment, None) if usable, else (maybe None, reason)."""
+    n_reg = int(np.sum(result.registered))
     if n_reg < MIN_REGISTERED:
-        return result, None, f"COLMAP registered {n_reg}/{len(images)} frames (need >= {MIN_REGISTERED})"
+        return None, f"COLMAP registered {n_reg}/{len(result.registered)} frames (need >= {MIN_REGISTERED})"
     try:
         alignment = align(T_world_cam, result)
     except ValueError as err:
-        return result, None, f"beta fit failed: {err}"
-    return result, alignment, check_alignment(alignment, n_reg, len(images))
+        return None, f"beta fit failed: {err}"
+    return alignment, check_alignment(alignment, n_reg, len(result.registered))
+
+
+def _colmap_attempt(images, T_world_cam, camera, gripper_mask, scan, T_scan, mode, matcher, seed, upsample):
+    """One COLMAP run (``mode`` incremental | calibrated) + alignment; returns (result, alignment, reason-or-None)."""
+    init = dict(init_poses=T_world_cam, init_poses_scan=T_scan) if mode == "calibrated" else {}
+    try:
+        result = colmap_poses(images, K=camera.K, mask=gripper_mask, matcher=matcher, scan_images=scan,
+                              seed=seed, upsample=upsample, **init)
+    except ColmapError as err:
+        return None, None, str(err)
+    alignment, reason = trusted_alignment(T_world_cam, result)
+    return result, alignment, reason
 
 
 def camera_poses(
@@ -154,9 +164,11 @@ def camera_poses(
         frames: demo steps to use (default ``demo.static_window()``, §3.3).
         T_world_cam: (len(demo), 4, 4) calibration poses to align against (default from ``demo``;
             the verification passes corrupted ones here).
-        matcher / seed / upsample: COLMAP settings. attempts: COLMAP runs tried (alternating matcher and
-            seed) before giving up — a near-planar tabletop sometimes gives a self-consistent but wrong
-            model, which the calibration check rejects.
+        matcher / seed / upsample: COLMAP settings. attempts: COLMAP runs tried before giving up, in the
+            order incremental mapping → calibration-initialised triangulation + bundle adjustment →
+            incremental with the other matcher and seed+1 → calibrated again. A near-planar tabletop
+            sometimes sends incremental mapping into a self-consistent but wrong model (measured: ~1 in 3
+            synthetic scenes); the calibration check rejects it and the calibrated mode recovers.
         path: the dataset file, for error messages.
     Returns:
         :class:`PoseSolution`. Raises :class:`PoseError` (a :class:`DatasetError`) when COLMAP fails and
@@ -173,15 +185,18 @@ def camera_poses(
     T_calib = T_calib[frames]
     images = np.asarray(demo.images)[frames]
     scan = None if not demo.scan else np.asarray(demo.scan["images"])
+    T_scan = None if not demo.scan else np.asarray(demo.scan["T_world_ee"]) @ camera.T_ee_cam
     reason = f"only {len(frames)} frames in the static window (need >= {MIN_REGISTERED})"
     result = alignment = None
     tried = 0
     if len(frames) >= MIN_REGISTERED:
         other = "exhaustive" if matcher == "sequential" else "sequential"
-        plan = [(matcher, seed), (other, seed), (matcher, seed + 1), (other, seed + 1)][: max(1, attempts)]
-        for m, s in plan:
+        plan = [("incremental", matcher, seed), ("calibrated", matcher, seed), ("incremental", other, seed + 1),
+                ("calibrated", other, seed + 1)][: max(1, attempts)]
+        for mode, m, s in plan:
             tried += 1
-            result, alignment, reason = _colmap_attempt(images, T_calib, camera, gripper_mask, scan, m, s, upsample)
+            result, alignment, reason = _colmap_attempt(images, T_calib, camera, gripper_mask, scan, T_scan,
+                                                        mode, m, s, upsample)
             if reason is None:
                 break
     if reason is not None:
@@ -217,4 +232,5 @@ def camera_poses(
         colmap=result,
         scan_T_nerf_cam=scan_T,
         attempts=tried,
+        colmap_mode=mode,
     )

@@ -150,6 +150,79 @@ def _view_matrix(T_world_cam: np.ndarray) -> list[float]:
     return list(invert(T_world_cam @ CV_TO_GL).T.reshape(-1))
 
 
+class SyntheticRenderer:
+    """Owns one PyBullet DIRECT connection with the textured table and blocks of ``seed``; renders any pose.
+
+    >>> with SyntheticRenderer(size=96, seed=0) as r:      # doctest: +SKIP
+    ...     rgb = r.render(look_at([0.3, 0, 0.3], [0, 0, 0]))   # (96, 96, 3) uint8
+    """
+
+    def __init__(self, size: int = 96, seed: int = 0):
+        import imageio.v3 as iio
+        import pybullet as p
+
+        self.size, self.seed = size, seed
+        self.rng = np.random.default_rng(seed)
+        self._p = p
+        self.client = p.connect(p.DIRECT)
+        c = self.client
+        with tempfile.TemporaryDirectory() as tmp:
+            # A finely triangulated table: TinyRenderer interpolates texture coordinates affinely in screen
+            # space, so a texture on large triangles is warped non-projectively and SfM geometry goes wrong.
+            verts, idx, uvs = _grid_mesh(0.8, 48)
+            table_vis = p.createVisualShape(p.GEOM_MESH, vertices=verts, indices=idx, uvs=uvs,
+                                            normals=[[0, 0, 1]] * len(verts), physicsClientId=c)
+            table = p.createMultiBody(0, -1, table_vis, basePosition=[0, 0, 0], physicsClientId=c)
+            tex_path = Path(tmp) / "table.png"
+            iio.imwrite(tex_path, _texture(self.rng, 1024))
+            p.changeVisualShape(table, -1, textureUniqueId=p.loadTexture(str(tex_path), physicsClientId=c),
+                                physicsClientId=c)
+            for i in range(4):
+                half = self.rng.uniform(0.015, 0.035, 3)
+                bv, bi, bu = _box_mesh(half, 6)
+                vis = p.createVisualShape(p.GEOM_MESH, vertices=bv, indices=bi, uvs=bu, physicsClientId=c)
+                pos = [*self.rng.uniform(-0.08, 0.08, 2), half[2]]
+                body = p.createMultiBody(0, -1, vis, basePosition=pos, physicsClientId=c)
+                bpath = Path(tmp) / f"box{i}.png"
+                iio.imwrite(bpath, _texture(self.rng, 128))
+                p.changeVisualShape(body, -1, textureUniqueId=p.loadTexture(str(bpath), physicsClientId=c),
+                                    physicsClientId=c)
+        self._proj = p.computeProjectionMatrixFOV(90.0, 1.0, 0.035, 2.0, physicsClientId=c)
+        self.K = intrinsics(size)
+
+    def render(self, T_world_cam: np.ndarray) -> np.ndarray:
+        """(4, 4) or (B, 4, 4) OpenCV poses → (…, H, W, 3) uint8 views of the static scene (no gripper)."""
+        T = np.asarray(T_world_cam, np.float64)
+        flat = T.reshape(-1, 4, 4)
+        out = np.empty((len(flat), self.size, self.size, 3), np.uint8)
+        for i, pose in enumerate(flat):
+            img = self._p.getCameraImage(self.size, self.size, _view_matrix(pose), self._proj,
+                                         renderer=self._p.ER_TINY_RENDERER, physicsClientId=self.client)[2]
+            out[i] = np.asarray(img, dtype=np.uint8).reshape(self.size, self.size, 4)[..., :3]
+        return out.reshape(*T.shape[:-2], self.size, self.size, 3)
+
+    def close(self) -> None:
+        if self.client is not None:
+            self._p.disconnect(self.client)
+            self.client = None
+
+    def __enter__(self) -> SyntheticRenderer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def paint_gripper(images: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Paint a dark, slightly shaded gripper (constant in every frame, like a rigid mount) into (…, H, W, 3)."""
+    size = mask.shape[1]
+    shade = (40 + 30 * np.linspace(0, 1, size))[None, :, None]
+    paint = np.broadcast_to(shade, (*mask.shape, 3)).astype(np.uint8)
+    out = np.array(images, copy=True)
+    out[..., mask, :] = paint[mask]
+    return out
+
+
 def render_scene(
     n_frames: int = 24,
     size: int = 96,
@@ -165,54 +238,31 @@ def render_scene(
     Returns:
         :class:`SyntheticScene` (takes ~30 ms a frame on one CPU core at 96²).
     """
-    import imageio.v3 as iio
-    import pybullet as p
-    import pybullet_data
-
-    rng = np.random.default_rng(seed)
-    client = p.connect(p.DIRECT)
-    try:
-        p.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=client)
-        with tempfile.TemporaryDirectory() as tmp:
-            # A finely triangulated table: TinyRenderer interpolates texture coordinates affinely in screen
-            # space, so a texture on large triangles is warped non-projectively and SfM geometry goes wrong.
-            verts, idx, uvs = _grid_mesh(0.8, 48)
-            table_vis = p.createVisualShape(p.GEOM_MESH, vertices=verts, indices=idx, uvs=uvs,
-                                            normals=[[0, 0, 1]] * len(verts), physicsClientId=client)
-            plane = p.createMultiBody(0, -1, table_vis, basePosition=[0, 0, 0], physicsClientId=client)
-            tex_path = Path(tmp) / "table.png"
-            iio.imwrite(tex_path, _texture(rng, 1024))
-            tex = p.loadTexture(str(tex_path), physicsClientId=client)
-            p.changeVisualShape(plane, -1, textureUniqueId=tex, physicsClientId=client)
-            for i in range(4):
-                half = rng.uniform(0.015, 0.035, 3)
-                bv, bi, bu = _box_mesh(half, 6)
-                vis = p.createVisualShape(p.GEOM_MESH, vertices=bv, indices=bi, uvs=bu, physicsClientId=client)
-                pos = [*rng.uniform(-0.08, 0.08, 2), half[2]]
-                body = p.createMultiBody(0, -1, vis, basePosition=pos, physicsClientId=client)
-                bpath = Path(tmp) / f"box{i}.png"
-                iio.imwrite(bpath, _texture(rng, 128))
-                p.changeVisualShape(body, -1, textureUniqueId=p.loadTexture(str(bpath), physicsClientId=client),
-                                    physicsClientId=client)
-            proj = p.computeProjectionMatrixFOV(90.0, 1.0, 0.035, 2.0, physicsClientId=client)
-
-            def shoot(T):
-                out = p.getCameraImage(size, size, _view_matrix(T), proj, renderer=p.ER_TINY_RENDERER,
-                                       physicsClientId=client)
-                return np.asarray(out[2], dtype=np.uint8).reshape(size, size, 4)[..., :3]
-
-            T_demo = wrist_trajectory(n_frames, rng)
-            images = np.stack([shoot(T) for T in T_demo])
-            T_scan = scan_trajectory(n_scan) if n_scan else None
-            scan = np.stack([shoot(T) for T in T_scan]) if n_scan else None
-    finally:
-        p.disconnect(client)
+    with SyntheticRenderer(size, seed) as renderer:
+        T_demo = wrist_trajectory(n_frames, renderer.rng)
+        images = renderer.render(T_demo)
+        T_scan = scan_trajectory(n_scan) if n_scan else None
+        scan = renderer.render(T_scan) if n_scan else None
     mask = finger_mask(size)
     if gripper:
-        # A dark, slightly shaded finger (constant in every frame, like a rigidly mounted gripper).
-        shade = (40 + 30 * np.linspace(0, 1, size))[None, :, None]
-        paint = np.broadcast_to(shade, (size, size, 3)).astype(np.uint8)
-        images[:, mask] = paint[mask]
-        if scan is not None:
-            scan[:, mask] = paint[mask]
+        images = paint_gripper(images, mask)
+        scan = None if scan is None else paint_gripper(scan, mask)
     return SyntheticScene(images, T_demo, intrinsics(size), mask, scan, T_scan)
+
+
+def synthetic_demo(scene: SyntheticScene, name: str = "demo_0"):
+    """Wrap a :class:`SyntheticScene` as a (:class:`spartn.data.Demo`, :class:`spartn.data.CameraInfo`) pair.
+
+    The camera is the end effector (``T_ee_cam = I``) and the gripper stays open, so the whole trajectory is
+    the static window; scan views, if any, go into ``Demo.scan``.
+    """
+    from spartn.data.schema import CameraInfo, Demo
+
+    n, size = len(scene.images), scene.images.shape[1]
+    actions = np.zeros((n, 7))
+    actions[:, 6] = -1.0
+    scan = None
+    if scene.scan_images is not None:
+        scan = {"images": scene.scan_images, "T_world_ee": scene.T_world_cam_scan}
+    demo = Demo(name=name, images=scene.images, T_world_ee=scene.T_world_cam, actions=actions, scan=scan)
+    return demo, CameraInfo(K=scene.K, T_ee_cam=np.eye(4), height=size, width=size)
