@@ -6,6 +6,7 @@ pool or Ray through :func:`spartn.distributed.map_jobs`; finished shards are ski
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,10 +33,15 @@ class AugmentJob:
     params: AugmentParams
     synth_kwargs: dict
     digest: str
+    #: torch intra-op threads in the worker: cores / workers, so parallel jobs do not oversubscribe the CPU.
+    threads: int = 1
 
 
 def run_job(job: AugmentJob) -> dict:
     """Augment one demo into its shard (top-level so process pools and Ray can pickle it)."""
+    import torch
+
+    torch.set_num_threads(job.threads)
     (demo,), meta = load_demos(job.dataset, [job.demo], check=False)
     synth = make_synthesizer(job.params.synthesizer, **job.synth_kwargs)
     t0 = time.perf_counter()
@@ -88,7 +94,8 @@ def augment(
     digest = params_hash(dataset, attrs)
     shard_dir(out).mkdir(parents=True, exist_ok=True)
     todo = [n for n in names if not shard_is_done(shard_path(out, n), digest)]
-    jobs = [AugmentJob(str(dataset), n, str(out), params, synth_kwargs, digest) for n in todo]
+    threads = max(1, (os.cpu_count() or 1) // max(1, workers))
+    jobs = [AugmentJob(str(dataset), n, str(out), params, synth_kwargs, digest, threads) for n in todo]
     t0 = time.perf_counter()
     map_jobs(
         run_job, jobs, workers=workers, ray_address=ray_address, desc=f"augment ({params.synthesizer})", quiet=quiet

@@ -65,7 +65,7 @@ def homography_warp(image: np.ndarray, K: np.ndarray, R_src_dst: np.ndarray) -> 
     v, u = np.mgrid[0:h, 0:w]
     pix = np.stack([u + 0.5, v + 0.5, np.ones_like(u, dtype=np.float64)], axis=-1).reshape(-1, 3)  # pixel centres
     Hmat = K @ R @ np.linalg.inv(K)  # (B, 3, 3)
-    src = np.einsum("bij,nj->bni", Hmat, pix)
+    src = pix @ np.swapaxes(Hmat, -1, -2)  # (B, HW, 3); matmul is ~5x faster than the einsum here
     in_front = src[..., 2] > 1e-9
     z = np.where(in_front, src[..., 2], 1.0)
     x, y = src[..., 0] / z, src[..., 1] / z
