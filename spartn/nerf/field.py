@@ -55,6 +55,7 @@ class FieldConfig:
     tv_every: int = 4
     tv_until: float = 0.8  # fraction of steps after which TV is switched off (fine detail last)
     alpha_init: float = 0.01
+    opacity_entropy: float = 0.01  # binary-opacity prior on each ray's background weight (DVGO)
     distortion: float = 0.0  # weight of the distortion loss (per ray, contracted distance / DENSITY_UNIT)
     weight_threshold: float = 1e-4  # skip colour lookups for samples whose weight is below this
     seed: int = 0

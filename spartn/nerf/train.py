@@ -189,6 +189,10 @@ def fit(images, T_nerf_cam, K, mask=None, config: FieldConfig | None = None, dev
         rgb, weights = field.composite(y_all[idx], s_delta, vd_all[idx], cell_all[idx].long())
         mse = torch.mean((rgb - target[idx]) ** 2)
         loss = mse
+        if config.opacity_entropy > 0:
+            # Rays are either blocked by a surface or see the background, not a fog of both (DVGO).
+            bg = (1.0 - weights.sum(-1)).clamp(1e-6, 1 - 1e-6)
+            loss = loss + config.opacity_entropy * (-(bg * bg.log() + (1 - bg) * (1 - bg).log())).mean()
         if config.distortion > 0:
             sd = s_delta / DENSITY_UNIT
             s_mid = torch.cumsum(sd, dim=-1) - 0.5 * sd

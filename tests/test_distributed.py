@@ -1,0 +1,110 @@
+"""The farm: map_jobs gives the same results serially, on a process pool and on Ray; fit_many caches per demo
+and gives the same fields on the pool and on Ray for the same seed."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+
+import numpy as np
+import pytest
+import torch
+
+from spartn.distributed import default_num_gpus, map_jobs
+
+
+def square_plus_seed(job):
+    rng = np.random.default_rng(job["seed"])
+    return job["x"] ** 2 + int(rng.integers(0, 1000))
+
+
+def fail_on_three(x):
+    if x == 3:
+        raise RuntimeError("job 3 failed")
+    return x
+
+
+JOBS = [{"x": i, "seed": 10 + i} for i in range(5)]
+
+
+@pytest.fixture(scope="module")
+def ray_cluster(tmp_path_factory):
+    ray = pytest.importorskip("ray")
+    os.environ["RAY_AUTH_MODE"] = "disabled"
+    tmp = tmp_path_factory.mktemp("ray")
+    ray.init(num_cpus=2, include_dashboard=False, _temp_dir=str(tmp), log_to_driver=False,
+             runtime_env={"env_vars": {"RAY_AUTH_MODE": "disabled"}})
+    yield ray
+    ray.shutdown()
+
+
+def test_serial_and_pool_agree_in_job_order():
+    serial = map_jobs(square_plus_seed, JOBS, workers=1, quiet=True)
+    assert serial == [square_plus_seed(j) for j in JOBS]
+    assert map_jobs(square_plus_seed, JOBS, workers=2, quiet=True) == serial
+
+
+def test_job_errors_propagate():
+    with pytest.raises(RuntimeError, match="job 3"):
+        map_jobs(fail_on_three, list(range(5)), workers=1, quiet=True)
+
+
+def test_gpu_request_is_zero_without_cuda():
+    expected = 0.5 if torch.cuda.is_available() else 0.0
+    assert default_num_gpus(2) == expected
+
+
+def _synthetic_dataset(path, n_demos=2, size=24, n_views=6):
+    """A DESIGN §3 file whose demos are approach views of the synthetic PyBullet scene."""
+    from spartn.data import CameraInfo, DatasetMeta, Demo, write_demos
+    from spartn.geometry import DEFAULT_ACTION_SCALE, invert
+    from spartn.nerf.synthetic import SyntheticScene
+
+    T_ee_cam = np.eye(4)
+    demos = []
+    for i in range(n_demos):
+        with SyntheticScene(seed=20 + i, size=size) as scene:
+            v = scene.demo_views(n_views)
+        actions = np.zeros((n_views, 7))
+        actions[:, 6] = -1.0
+        actions[-1, 6] = 1.0  # the gripper closes at the last step: static window = the first n_views-1
+        demos.append(Demo(name=f"demo_{i}", images=v.images, T_world_ee=v.T_world_cam @ invert(T_ee_cam),
+                          actions=actions))
+    camera = CameraInfo(K=v.K, T_ee_cam=T_ee_cam, height=size, width=size)
+    meta = DatasetMeta(camera=camera, gripper_mask=v.mask, action_scale=DEFAULT_ACTION_SCALE)
+    return write_demos(path, demos, meta)
+
+
+def _farm_config():
+    from tests.nerf.conftest import tiny_config
+
+    return tiny_config(steps=15, rays_per_step=512, grid_schedule=((0.0, 24),), occupancy_res=24)
+
+
+def test_fit_many_pool_and_ray_identical_and_cached(tmp_path, ray_cluster):
+    from spartn.nerf import Field, fit_many
+
+    data = _synthetic_dataset(tmp_path / "demos.hdf5")
+    cfg = _farm_config()
+    pool = fit_many(data, None, tmp_path / "pool", cfg, workers=2, quiet=True)
+    # Ray is already initialised by the fixture (temp dir, no dashboard, 2 CPUs): map_jobs reuses it.
+    on_ray = fit_many(data, None, tmp_path / "ray", cfg, workers=2, ray_address="local", quiet=True)
+    assert list(pool) == list(on_ray) == ["demo_0", "demo_1"]
+    for name in pool:
+        a, b = Field.load(pool[name], device="cpu"), Field.load(on_ray[name], device="cpu")
+        assert a.input_hash == b.input_hash
+        assert torch.equal(a.density, b.density) and torch.equal(a.features, b.features)
+        assert a.info["train_steps"] == list(range(5))
+
+    # A second run reuses every cached field; a deleted one (a killed run) is refitted alone.
+    mtimes = {n: p.stat().st_mtime_ns for n, p in pool.items()}
+    pool["demo_1"].unlink()
+    again = fit_many(data, [0, 1], tmp_path / "pool", cfg, workers=1, quiet=True)
+    assert again["demo_0"].stat().st_mtime_ns == mtimes["demo_0"]
+    assert again["demo_1"].exists()
+    refit = Field.load(again["demo_1"], device="cpu")
+    assert torch.equal(refit.density, Field.load(on_ray["demo_1"], device="cpu").density)
+
+    # A different config is a different input: the cache misses.
+    other = fit_many(data, [0], tmp_path / "pool", dataclasses.replace(cfg, seed=5), quiet=True)
+    assert other["demo_0"].stat().st_mtime_ns != mtimes["demo_0"]
