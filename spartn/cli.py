@@ -297,7 +297,7 @@ def render_nerf(
     views = read_transforms(transforms, load_images=False)
     f = Field.load(field, device=device)
     meta = json.loads((transforms if transforms.is_file() else transforms / "transforms.json").read_text())
-    H, W = int(meta["h"]), int(meta["w"])
+    H, W = int(meta.get("h", round(2 * views.K[1, 2]))), int(meta.get("w", round(2 * views.K[0, 2])))
     rgb, _ = render(f, views.T_nerf_cam, views.K, H, W)
     out.mkdir(parents=True, exist_ok=True)
     for name, img in zip(views.names, rgb, strict=True):
