@@ -283,7 +283,7 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
 
         model.train()
         t_start = time.perf_counter()
-        run_loss, run_n, run_aug = 0.0, 0, 0.0
+        run = {"loss": 0.0, "pose": 0.0, "gripper": 0.0, "aug_fraction": 0.0, "n": 0}
         with _progress(cfg.quiet) as bar:
             task = bar.add_task("train", total=cfg.steps, completed=step, status="")
             while step < cfg.steps:
@@ -296,11 +296,12 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
                 loss.backward()
                 optimizer.step()
                 step += 1
-                run_loss += float(loss.detach())
-                run_n += 1
-                run_aug += float(from_aug.float().mean())
+                for key, value in (("loss", float(loss.detach())), *parts.items(),
+                                   ("aug_fraction", float(from_aug.float().mean())), ("n", 1)):
+                    run[key] += value
                 if step % cfg.log_every == 0 or step == cfg.steps:
-                    record = {"step": step, "loss": run_loss / run_n, **parts, "aug_fraction": run_aug / run_n,
+                    # Training losses are means over the steps since the previous record.
+                    record = {"step": step, **{k: v / run["n"] for k, v in run.items() if k != "n"},
                               "frozen_encoder": step <= cfg.freeze_steps,
                               "elapsed_s": round(time.perf_counter() - t_start, 3)}
                     if step % cfg.eval_every == 0 or step == cfg.steps:
@@ -310,7 +311,7 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
                             record.update(valid_pose=v["pose"], valid_gripper=v["gripper"])
                     log.append(record)
                     bar.update(task, status=f"loss {record['loss']:.4f}")
-                    run_loss, run_n, run_aug = 0.0, 0, 0.0
+                    run = dict.fromkeys(run, 0.0)
                 bar.update(task, completed=step)
                 if step % cfg.ckpt_every == 0 and step < cfg.steps:
                     save(step)

@@ -10,7 +10,7 @@ import torch
 
 from spartn.policy import Policy, TrainConfig, train
 from spartn.policy.data import load_training_data
-from spartn.policy.trainer import build_policy, validation_loss
+from spartn.policy.trainer import build_policy, validation_loss, validation_losses
 from tests.policy.synthetic import SMALL_NET, synthetic_demos, write_synthetic
 
 
@@ -36,9 +36,15 @@ def test_overfits_a_small_dataset(tmp_path, demos_file):
 
 
 def test_point_matching_trainer_reduces_loss(tmp_path, demos_file):
-    train(_config(demos_file, tmp_path / "run", loss="point-matching", steps=150, log_every=25))
-    log = [json.loads(line) for line in (tmp_path / "run" / "train_log.jsonl").read_text().splitlines()]
-    assert log[-1]["pose"] < 0.5 * log[0]["pose"]
+    cfg = _config(demos_file, tmp_path / "run", loss="point-matching", steps=400, log_every=50)
+    torch.manual_seed(cfg.seed)
+    initial = build_policy(cfg, (32, 32))
+    trained = Policy.load(train(cfg), threads=None).model
+    data = load_training_data(demos_file)
+    scale = torch.as_tensor(data.action_scale, dtype=torch.float32)
+    before, after = (validation_losses(m, data.original, scale, cfg, "cpu")["pose"] for m in (initial, trained))
+    # L1 point matching converges more slowly than MSE, but must at least halve the control-point error.
+    assert after < 0.5 * before
 
 
 def test_same_seed_same_weights(tmp_path, demos_file):
