@@ -50,9 +50,13 @@ class DaggerConfig:
         return {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(self).items()}
 
 
-def episode_seeds(seed: int, round_index: int, n: int) -> np.ndarray:
-    """(n,) scene seeds of one round's rollouts, from ``default_rng([seed, round])`` (disjoint per round)."""
-    return np.random.default_rng([int(seed), int(round_index), 0xDA66E2]).integers(0, 2**31 - 1, size=n)
+def episode_plan(seed: int, round_index: int, n: int, n_objects: int) -> tuple[np.ndarray, np.ndarray]:
+    """One round's rollouts from ``default_rng([seed, round])``: ((n,) object indices, (n,) scene seeds).
+
+    Objects are drawn uniformly from the whole set (not its first n), scene seeds differ per round.
+    """
+    rng = np.random.default_rng([int(seed), int(round_index), 0xDA66E2])
+    return rng.integers(0, n_objects, size=n), rng.integers(0, 2**31 - 1, size=n)
 
 
 def relabelled_demo(record, name: str, object_name: str | None = None) -> Demo | None:
@@ -81,7 +85,7 @@ def relabelled_demo(record, name: str, object_name: str | None = None) -> Demo |
 
 def collect_relabels(policy, objects, seeds, scene_config=None, start_index: int = 0, max_steps: int = 40,
                      quiet: bool = True) -> tuple[list[Demo], list[bool]]:
-    """Roll ``policy`` out once per seed (object ``objects[i % len]``) and relabel with the expert.
+    """Roll ``policy`` out once per (object, seed) pair and relabel every visited state with the expert.
 
     Returns (relabelled demos named ``demo_<start_index + i>``, per-episode success of the policy).
     """
@@ -94,9 +98,8 @@ def collect_relabels(policy, objects, seeds, scene_config=None, start_index: int
     demos, success = [], []
     scene = GraspScene(scene_config)
     try:
-        items = list(enumerate(seeds))
-        for i, s in track(items, description="dagger rollouts", disable=quiet or not _tty()):
-            obj = objects[i % len(objects)]
+        items = list(enumerate(zip(objects, seeds, strict=True)))
+        for i, (obj, s) in track(items, description="dagger rollouts", disable=quiet or not _tty()):
             scene.reset(obj, int(s))
             if hasattr(policy, "reset"):
                 policy.reset()
@@ -154,8 +157,9 @@ def dagger(config: DaggerConfig) -> dict:
     aggregate: list[Demo] = []
     for r in range(1, cfg.rounds + 1):
         policy = Policy.load(ckpt)
-        seeds = episode_seeds(cfg.seed, r, cfg.episodes_per_round)
-        demos, success = collect_relabels(policy, objects, seeds, scene_config, start_index=len(aggregate),
+        picks, seeds = episode_plan(cfg.seed, r, cfg.episodes_per_round, len(objects))
+        demos, success = collect_relabels(policy, [objects[i] for i in picks], seeds, scene_config,
+                                          start_index=len(aggregate),
                                           max_steps=cfg.max_steps, quiet=cfg.quiet)
         aggregate += demos
         round_dir = out / f"round_{r}"

@@ -10,7 +10,7 @@ import pytest
 
 from spartn.data import load_demos, validate
 from spartn.policy import Policy
-from spartn.sim.dagger import DaggerConfig, dagger, episode_seeds, relabelled_demo
+from spartn.sim.dagger import DaggerConfig, dagger, episode_plan, relabelled_demo
 
 
 def test_relabelled_demo_pairs_visited_states_with_expert_labels():
@@ -29,10 +29,11 @@ def test_relabelled_demo_pairs_visited_states_with_expert_labels():
     assert relabelled_demo(SimpleNamespace(**{**vars(record), "expert_actions": None}), "demo_0") is None
 
 
-def test_episode_seeds_are_seeded_and_differ_per_round():
-    assert np.array_equal(episode_seeds(0, 1, 5), episode_seeds(0, 1, 5))
-    assert not np.array_equal(episode_seeds(0, 1, 5), episode_seeds(0, 2, 5))
-    assert not np.array_equal(episode_seeds(0, 1, 5), episode_seeds(1, 1, 5))
+def test_episode_plan_is_seeded_and_differs_per_round():
+    a, b, c, d = (np.concatenate(episode_plan(s, r, 20, 899)) for s, r in ((0, 1), (0, 1), (0, 2), (1, 1)))
+    assert np.array_equal(a, b) and not np.array_equal(a, c) and not np.array_equal(a, d)
+    objects, _ = episode_plan(0, 1, 20, 899)
+    assert objects.min() >= 0 and objects.max() < 899 and objects.max() >= 20  # not just the first 20
 
 
 @pytest.fixture(scope="module")
