@@ -2,10 +2,11 @@
 
 For users without a segmentation: the camera is rigid on the hand and the fingers are open before the
 grasp, so gripper pixels keep their colour in every static-window frame of every demo while the scene
-behind them moves. The per-pixel temporal spread of colour is therefore low on the gripper and high
-elsewhere; Otsu's threshold on its logarithm separates the two. Plain background regions are also
-steady, so only steady regions that touch the image border (the fingers enter the view from its edge)
-are kept, and holes are filled.
+behind them moves — up to shading, which changes as the hand turns under a fixed light. The per-pixel
+temporal spread of *chromaticity* (shading-invariant) is therefore low on the gripper and high elsewhere;
+Otsu's threshold on its logarithm separates the two. Plain background regions can also be steady, so only
+steady regions that touch the image border (the fingers enter the view from its edge) are kept, and holes
+are filled.
 """
 
 from __future__ import annotations
@@ -15,8 +16,13 @@ from collections.abc import Sequence
 import numpy as np
 
 
-def temporal_spread(stacks: Sequence[np.ndarray]) -> np.ndarray:
-    """Per-pixel colour spread over every frame of every stack: (H, W) float, RMS deviation from the median.
+def chromaticity_spread(stacks: Sequence[np.ndarray]) -> np.ndarray:
+    """Per-pixel spread of chromaticity over every frame of every stack: (H, W) float.
+
+    Chromaticity ``c = (rgb + 8) / Σ(rgb + 8)`` is invariant to the shading changes a rigid gripper sees as
+    the hand turns under a fixed light (measured on the benchmark: the gripper's raw RGB spread is 18–23
+    levels, as much as the smooth table's; its chromaticity spread is ~0.001 against ≥ 0.02 for 95% of the
+    scene). Returns the RMS deviation from the per-pixel median chromaticity.
 
     Args:
         stacks: sequence of (N_i, H, W, 3) uint8 frame stacks (one per demo, gripper open).
@@ -24,10 +30,10 @@ def temporal_spread(stacks: Sequence[np.ndarray]) -> np.ndarray:
     frames = np.concatenate([np.asarray(s, dtype=np.float32) for s in stacks], axis=0)
     if len(frames) < 2:
         raise ValueError(f"need at least 2 frames to estimate a gripper mask, got {len(frames)}")
-    # Deviation from the per-pixel median colour (robust centre), averaged over *all* frames: a background
-    # patch that is plain in most frames but textured in some still counts as moving.
-    median = np.median(frames, axis=0)
-    return np.sqrt(np.mean(np.sum((frames - median) ** 2, axis=-1), axis=0))
+    frames += 8.0  # keeps near-black pixels' chromaticity from being pure noise
+    chroma = frames / frames.sum(axis=-1, keepdims=True)
+    median = np.median(chroma, axis=0)
+    return np.sqrt(np.mean(np.sum((chroma - median) ** 2, axis=-1), axis=0))
 
 
 def otsu_threshold(values: np.ndarray, bins: int = 256) -> float:
@@ -55,8 +61,8 @@ def estimate_gripper_mask(stacks: Sequence[np.ndarray], dilate: int = 1) -> np.n
     """
     from scipy import ndimage
 
-    spread = temporal_spread(stacks)
-    score = np.log1p(spread)
+    # log with a floor of 1e-3 (sub-percent chromaticity jitter): gripper and scene become two clear modes.
+    score = np.log(chromaticity_spread(stacks) + 1e-3)
     steady = score <= otsu_threshold(score)
     steady = ndimage.binary_opening(steady, iterations=1)
     labels, n = ndimage.label(steady)

@@ -75,6 +75,13 @@ class PoseSolution:
     #: adjustment started from the calibration poses, used when incremental mapping fails the checks).
     colmap_mode: str | None = None
 
+    def demo_poses(self, demo, camera) -> np.ndarray:
+        """(len(demo), 4, 4) field-frame poses for *every* step (``spartn.nerf.fit_demo(poses=...)``): the
+        solution's poses on ``frames``, the calibration pose brought in by ``T_nerf_world_mean`` elsewhere."""
+        T = self.T_nerf_world_mean @ calibration_poses(demo, camera)
+        T[self.frames] = self.T_nerf_cam
+        return T
+
     def T_nerf_world_at(self, step: int) -> np.ndarray:
         """(4, 4) world → field transform for demo step ``step``: its own Eq. 10 frame if registered, else the mean."""
         hit = np.flatnonzero((self.frames == step) & self.registered)
