@@ -39,11 +39,12 @@ from spartn.sim.objects import ObjectSpec, object_geometry
 IK_TOLERANCE_POS = 1e-3
 IK_TOLERANCE_ROT = 5e-3
 
-#: Table top at z = 0; the floor is far below it so the two never z-fight in TinyRenderer.
+#: Table top at z = 0; the floor 25 cm below it (never coplanar, so TinyRenderer cannot z-fight them), close
+#: enough that views past the table edge see textured floor rather than the void beyond the far plane.
 TABLE_TOP_Z = 0.0
 TABLE_SIZE = (1.4, 1.4, 0.05)
 TABLE_CENTER_XY = (0.45, 0.0)
-FLOOR_Z = -0.75
+FLOOR_Z = -0.25
 ROBOT_BASE = (-0.05, 0.0, 0.003)
 
 PANDA_ARM_JOINTS = tuple(range(7))
