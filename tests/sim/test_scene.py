@@ -147,3 +147,13 @@ def test_object_sets():
     assert {"duck", "teddy", "mug", "soccerball", "lego", "jenga", "torus", "cube", "sphere"} <= {o.name for o in ood}
     with pytest.raises(ValueError):
         resolve_objects("no-such-set")
+
+
+def test_user_paths_and_globs_are_scaled_to_fit():
+    from spartn.sim.objects import FIT_EXTENT, _mesh_vertices, data_path
+
+    objs = resolve_objects(str(data_path() / "toys" / "*.obj") + "," + str(data_path() / "duck_vhacd.urdf"))
+    assert {"cube", "cylinder", "prism", "shape_sorter", "concave_box", "duck_vhacd"} <= {o.name for o in objs}
+    for o in objs:
+        v = _mesh_vertices(o.path) * o.scale
+        assert np.max(v.max(0) - v.min(0)) == pytest.approx(FIT_EXTENT, rel=1e-4)
