@@ -359,13 +359,26 @@ class GraspScene:
         (position error m, rotation error rad); within :data:`IK_TOLERANCE_POS` / :data:`IK_TOLERANCE_ROT`
         whenever the pose is reachable."""
         T_world_ee = np.asarray(T_world_ee, dtype=np.float64)
+        err = self._solve_ik(T_world_ee)
+        if err[0] < IK_TOLERANCE_POS and err[1] < IK_TOLERANCE_ROT:
+            return err
+        # The local IK got stuck (a joint limit on the way): retry from the home configuration, keep the best.
+        q_first = self._joints()
+        self._set_joints(np.asarray(HOME_JOINTS))
+        err_home = self._solve_ik(T_world_ee)
+        if err_home[0] + 0.1 * err_home[1] < err[0] + 0.1 * err[1]:
+            return err_home
+        self._set_joints(q_first)
+        return err
+
+    def _solve_ik(self, T_world_ee: np.ndarray) -> tuple[float, float]:
+        """Iterated PyBullet IK from the current joints (each solve re-seeded by the last); sets the joints."""
         pos, quat = pos_quat_from_pose(T_world_ee)
-        c = self._sim
         err = (np.inf, np.inf)
         for _ in range(8):
             q = pb.calculateInverseKinematics(
                 self._robot, PANDA_EE_LINK, pos.tolist(), quat.tolist(),
-                maxNumIterations=50, residualThreshold=1e-6, physicsClientId=c,
+                maxNumIterations=50, residualThreshold=1e-6, physicsClientId=self._sim,
             )
             self._set_joints(np.clip(np.asarray(q[:7]), self._lower, self._upper))
             err = pose_error(self.ee_pose(), T_world_ee)
