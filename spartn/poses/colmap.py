@@ -155,8 +155,14 @@ def _triangulate_and_adjust(pycolmap, database: Path, root: Path, T_world_cam: d
     ba.print_summary = False
     ba.ceres.loss_function_type = pycolmap.LossFunctionType.CAUCHY
     ba.ceres.solver_options.num_threads = 1
+    config = pycolmap.BundleAdjustmentConfig()
+    for image_id in model.reg_image_ids():
+        config.add_image(image_id)
+    # Fix the 7-DoF gauge on two cameras: left free, the scale drifts (measured: β fell to 0.3 on a
+    # benchmark demo) and the solve is ill-conditioned.
+    config.fix_gauge(pycolmap.BundleAdjustmentGauge.TWO_CAMS_FROM_WORLD)
     for _ in range(2):  # the second pass starts from the first's optimum (cheap, tightens convergence)
-        pycolmap.bundle_adjustment(model, ba)
+        pycolmap.create_default_bundle_adjuster(ba, config, model).solve()
     # Frames that see few triangulated points are barely constrained (bundle adjustment lets them drift):
     # they do not count as registered, as an incremental mapper would not have registered them either.
     for image in list(model.images.values()):
@@ -179,6 +185,7 @@ def colmap_poses(
     overlap: int = 10,
     init_poses: np.ndarray | None = None,
     init_poses_scan: np.ndarray | None = None,
+    peak_threshold: float = 0.002,
     verbose: bool = False,
 ) -> ColmapResult:
     """Structure-from-motion poses of a demo's frames (and its scan views) with pycolmap (Alg. 1 line 5).
@@ -201,6 +208,9 @@ def colmap_poses(
             *calibration-initialised* model, immune to the near-planar-tabletop ambiguity that can send
             incremental mapping into a self-consistent but wrong reconstruction. Frames whose points do not
             triangulate keep no pose (unregistered).
+        peak_threshold: SIFT's difference-of-Gaussians contrast threshold. COLMAP's 0.0067 suits photos; the
+            benchmark's low-contrast wood table at 96² gives too few features with it (calibrated mode
+            registered 36/55 benchmark frames at 0.0067, 50/55 at 0.002; synthetic scenes unchanged).
         verbose: let COLMAP log (glog INFO) to stderr.
     Returns:
         :class:`ColmapResult` of the largest model. Raises :class:`ColmapError` if none was built.
@@ -236,6 +246,7 @@ def colmap_poses(
             reader.camera_model = "SIMPLE_PINHOLE"
         extraction = pycolmap.FeatureExtractionOptions()
         extraction.num_threads = 1
+        extraction.sift.peak_threshold = float(peak_threshold)
         pycolmap.extract_features(
             database, root / "images", image_names=names, camera_mode=pycolmap.CameraMode.SINGLE,
             reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu,

@@ -34,6 +34,9 @@ FALLBACKS = (None, "calibration")
 MIN_REGISTERED = 3
 #: Eq. 8 residual / RMS relative translation above which COLMAP's geometry disagrees with calibration.
 MAX_RELATIVE_RESIDUAL = 0.25
+#: A trusted model registering at least this fraction of the frames ends the search at once; otherwise the
+#: trusted attempt that registered most frames is kept.
+GOOD_REGISTRATION = 0.9
 #: Mean disagreement (degrees) of the per-frame ``T_nerf_world_k`` rotations (Eq. 10) that is tolerated.
 MAX_FRAME_SPREAD_DEG = 5.0
 
@@ -200,12 +203,18 @@ def camera_poses(
         other = "exhaustive" if matcher == "sequential" else "sequential"
         plan = [("incremental", matcher, seed), ("calibrated", matcher, seed), ("incremental", other, seed + 1),
                 ("calibrated", other, seed + 1)][: max(1, attempts)]
+        best = None
         for mode, m, s in plan:
             tried += 1
-            result, alignment, reason = _colmap_attempt(images, T_calib, camera, gripper_mask, scan, T_scan,
-                                                        mode, m, s, upsample)
-            if reason is None:
-                break
+            attempt = _colmap_attempt(images, T_calib, camera, gripper_mask, scan, T_scan, mode, m, s, upsample)
+            if attempt[2] is None:
+                if best is None or attempt[0].num_registered > best[0][0].num_registered:
+                    best = (attempt, mode)
+                if attempt[0].registered.mean() >= GOOD_REGISTRATION:
+                    break
+            reason = attempt[2]
+        if best is not None:
+            (result, alignment, reason), mode = best
     if reason is not None:
         if fallback == "calibration":
             warnings.warn(f"{demo.name}: {reason}; falling back to calibration poses", stacklevel=2)
