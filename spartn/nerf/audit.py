@@ -37,7 +37,8 @@ def perturbed_cameras(demo, camera, steps, rng: np.random.Generator, per_step: i
 
 
 def oracle_renderer(demo, camera):
-    """A function T_world_cam (B, 4, 4) → rgb (B, H, W, 3) rendering the demo's static scene, or None when
+    """A function T_world_cam (B, 4, 4) → (rgb (B, H, W, 3), depth (B, H, W)) rendering the demo's static
+    scene with the robot hidden, or None when
     ``spartn.sim`` or the demo's ``scene`` attribute is unavailable. Returns (render_fn, close_fn)."""
     scene_attrs = demo.attrs.get("scene")
     if not scene_attrs:
@@ -50,7 +51,7 @@ def oracle_renderer(demo, camera):
     cfg = SceneConfig.from_dict(attrs.get("config"))
     cfg = SceneConfig.from_dict({**cfg.to_dict(), "height": camera.height, "width": camera.width})
     scene = GraspScene.from_scene_attrs(attrs, cfg)
-    return (lambda T: scene.render_wrist(T)[0]), scene.close
+    return scene.render_wrist, scene.close
 
 
 def audit_field(field: Field, demo, camera, gripper_mask, alpha: float = 0.2, beta: float = 0.003,
@@ -68,9 +69,15 @@ def audit_field(field: Field, demo, camera, gripper_mask, alpha: float = 0.2, be
         rng = np.random.default_rng(np.random.SeedSequence([seed, int(demo.name.rsplit("_", 1)[1])]))
         T = perturbed_cameras(demo, camera, train, rng, per_step, alpha, beta)
         r, _ = render(field, T, camera.K, H, W)
-        o = oracle(T)
+        o, o_depth = oracle(T)
         out["psnr_perturbed"] = psnr(r, o, gripper_mask)
         out["ssim_perturbed"] = ssim(r, o, gripper_mask)
+        # The renderer clips at the far plane by camera z-depth, which changes when the camera rotates:
+        # floor that every training view clipped (white) can appear in a perturbed view. No static field
+        # can know it, so also report the score without pixels whose oracle depth is within 10% of far.
+        far_px = np.asarray(gripper_mask, bool)[None] | (o_depth >= 0.9 * field.config.far)
+        out["psnr_perturbed_near"] = psnr(r, o, far_px)
+        out["far_pixel_fraction"] = float(np.mean(o_depth >= 0.9 * field.config.far))
     return out
 
 
@@ -116,6 +123,7 @@ def audit_fields(dataset_path, nerfs_dir, demos: list[int] | None = None, alpha:
         "ssim_heldout_mean": _mean(rows, "ssim_heldout"),
         "psnr_perturbed_mean": _mean(rows, "psnr_perturbed"),
         "ssim_perturbed_mean": _mean(rows, "ssim_perturbed"),
+        "psnr_perturbed_near_mean": _mean(rows, "psnr_perturbed_near"),
         "psnr_floor": psnr_floor,
         "alpha": alpha,
         "beta": beta,
@@ -130,7 +138,8 @@ def audit_fields(dataset_path, nerfs_dir, demos: list[int] | None = None, alpha:
 def bench_nerf(n_demos: int = 10, data=None, config: FieldConfig | None = None, device=None, threads=None,
                seed: int = 0, workdir=None, quiet: bool = True) -> dict:
     """``spartn bench nerf``: fit ``n_demos`` benchmark demos (held-out frames left out), audit them,
-    time batched rendering. Demos come from ``data`` or are collected with ``spartn.sim.collect``.
+    time batched rendering (64 perturbed 96×96 views per field). Demos come from ``data`` or are collected
+    with ``spartn.sim.collect``. ``quiet=False`` prints one JSON line per demo to stderr as it finishes.
     """
     import tempfile
 
@@ -163,6 +172,10 @@ def bench_nerf(n_demos: int = 10, data=None, config: FieldConfig | None = None, 
                 rows.append(audit_field(field, demo, cam, meta.gripper_mask, seed=seed, oracle=oracle))
             finally:
                 close()
+            if not quiet:
+                import sys
+
+                print(json.dumps({**rows[-1], "fit_seconds": fit_seconds[-1]}), file=sys.stderr, flush=True)
             T = perturbed_cameras(demo, cam, demo.static_window(), np.random.default_rng(seed), 4, 0.2, 0.003)
             T = np.resize(T, (64, 4, 4))
             render(field, T[:2], cam.K, cam.height, cam.width)  # warm-up
@@ -179,6 +192,9 @@ def bench_nerf(n_demos: int = 10, data=None, config: FieldConfig | None = None, 
             "ssim_heldout_mean": _mean(rows, "ssim_heldout"),
             "psnr_perturbed_mean": _mean(rows, "psnr_perturbed"),
             "ssim_perturbed_mean": _mean(rows, "ssim_perturbed"),
+            "psnr_perturbed_near_mean": _mean(rows, "psnr_perturbed_near"),
+            "far_pixel_fraction_mean": _mean(rows, "far_pixel_fraction"),
+            "per_demo": rows,
             "render_fps": statistics.median(fps),
             "device": dev if dev != "cuda" else f"cuda ({torch.cuda.get_device_name()})",
             "threads": torch.get_num_threads(),

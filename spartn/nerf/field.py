@@ -1,6 +1,6 @@
 """The radiance field ``F_Θ`` of Algorithm 1 line 4: a DVGO/Plenoxels-style dense voxel grid.
 
-Two grids over the contracted cube [-2, 2]³ (:mod:`spartn.nerf.rays`): raw density (1 channel,
+Two grids over the contracted cube [-1.5, 1.5]³ (:mod:`spartn.nerf.rays`): raw density (1 channel,
 ``σ = softplus(raw + shift)``) and colour features (3 diffuse RGB logits, or 12 for spherical harmonics of
 degree 1), read with trilinear ``grid_sample``. A coarse boolean occupancy grid skips empty space, and a
 learned background colour stands in for whatever lies past ``far``. The :class:`FieldConfig` and a hash of
@@ -18,7 +18,7 @@ import torch
 import torch.nn.functional as F
 
 from spartn.nerf import volrend
-from spartn.nerf.rays import contract, sample_depths
+from spartn.nerf.rays import EXTENT, contract, sample_depths
 
 #: Density is per unit of contracted length × this factor, so its meaning survives coarse-to-fine upsampling.
 DENSITY_UNIT = 32.0
@@ -33,7 +33,7 @@ class FieldConfig:
     Defaults are tuned for 96×96 wrist views on 2 CPU cores (``spartn bench nerf`` measures them).
     """
 
-    steps: int = 500
+    steps: int = 300
     rays_per_step: int = 4096
     #: (fraction of steps, grid resolution) — coarse-to-fine schedule of the dense grids.
     grid_schedule: tuple = ((0.0, 64), (0.3, 96), (0.6, 128))
@@ -44,7 +44,7 @@ class FieldConfig:
     color: str = "rgb"  # "rgb" (diffuse) or "sh1" (view-dependent, degree-1 spherical harmonics)
     near: float = 0.035
     far: float = 2.0
-    inner_depth: float = 0.35
+    inner_depth: float = 0.25
     n_inner: int = 48
     n_outer: int = 16
     lr_density: float = 0.1
@@ -137,7 +137,7 @@ class Field(torch.nn.Module):
     # ------------------------------------------------------------------------------------------ the field
     def _lookup(self, grid: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
         """Trilinear lookup of (1, C, R, R, R) at contracted points y (P, 3) → (P, C)."""
-        g = (y / 2.0).reshape(1, 1, 1, -1, 3)
+        g = (y / EXTENT).reshape(1, 1, 1, -1, 3)
         out = F.grid_sample(grid, g, mode="bilinear", padding_mode="border", align_corners=True)
         return out.reshape(grid.shape[1], -1).T
 
@@ -157,7 +157,7 @@ class Field(torch.nn.Module):
     def occupancy_cells(self, y: torch.Tensor) -> torch.Tensor:
         """(...) int64 flat index of the occupancy cell holding each contracted point y (..., 3)."""
         o = self.occupancy.shape[0]
-        idx = ((y + 2.0) * (o / 4.0)).long().clamp_(0, o - 1)
+        idx = ((y + EXTENT) * (o / (2.0 * EXTENT))).long().clamp_(0, o - 1)
         return (idx[..., 2] * o + idx[..., 1]) * o + idx[..., 0]
 
     def ray_samples(self, rays: RayBundle, jitter: torch.Tensor | None = None):
@@ -269,7 +269,7 @@ class Field(torch.nn.Module):
     @torch.no_grad()
     def voxel_alpha(self) -> torch.Tensor:
         """(R, R, R) opacity of one voxel step at every grid node."""
-        step = 4.0 / (self.resolution - 1) * DENSITY_UNIT
+        step = 2.0 * EXTENT / (self.resolution - 1) * DENSITY_UNIT
         return 1.0 - torch.exp(-F.softplus(self.density[0, 0] + self.shift) * step)
 
     @torch.no_grad()

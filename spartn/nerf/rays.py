@@ -7,10 +7,13 @@ z-depth, so a rendered depth is directly comparable with a simulator's depth buf
 The wrist camera sees the object and table up close and the floor up to ~2 m away. A dense box over all of
 that wastes voxels, so space is normalised by an *inner box* (the cameras and what they see up to
 ``inner_depth``) and everything outside is contracted (mip-NeRF 360, with the L∞ norm so the contracted
-space is the cube [-2, 2]³ that a dense grid fills exactly)::
+space is the cube [-E, E]³, E = 1 + OUTER, that a dense grid fills exactly)::
 
-    x' = (x − centre) / half_extent,     contract(x') = x'                          if ‖x'‖∞ ≤ 1
-                                                      = (2 − 1/‖x'‖∞) · x'/‖x'‖∞    otherwise
+    x' = (x − centre) / half_extent,     contract(x') = x'                                   if ‖x'‖∞ ≤ 1
+                                                      = (1 + OUTER (1 − 1/‖x'‖∞)) · x'/‖x'‖∞  otherwise
+
+OUTER = 0.5 (mip-NeRF 360 uses 1) gives the inner box 2/3 of the grid's nodes per axis instead of 1/2: the
+far floor barely moves under SPARTN's 3 mm perturbations, the object and table need the detail.
 """
 
 from __future__ import annotations
@@ -58,18 +61,23 @@ def inner_box(T_nerf_cam: np.ndarray, K: np.ndarray, H: int, W: int,
     return (lo + hi) / 2, np.maximum((hi - lo) / 2, 0.05)
 
 
+OUTER = 0.5
+#: Half-side of the contracted cube: every point of space maps into [-EXTENT, EXTENT]³.
+EXTENT = 1.0 + OUTER
+
+
 def contract(x: torch.Tensor) -> torch.Tensor:
-    """L∞ scene contraction (see module docstring): (..., 3) normalised points → (..., 3) in [-2, 2]."""
+    """L∞ scene contraction (see module docstring): (..., 3) normalised points → (..., 3) in [-E, E]."""
     norm = x.abs().amax(dim=-1, keepdim=True).clamp_min(1e-9)
-    outside = (2.0 - 1.0 / norm) * (x / norm)
+    outside = (1.0 + OUTER * (1.0 - 1.0 / norm)) * (x / norm)
     return torch.where(norm <= 1.0, x, outside)
 
 
 def uncontract(y: torch.Tensor) -> torch.Tensor:
-    """Inverse of :func:`contract` for (..., 3) points with ‖y‖∞ < 2."""
-    norm = y.abs().amax(dim=-1, keepdim=True).clamp(1e-9, 2.0 - 1e-6)
-    inside = y / norm / (2.0 - norm)
-    return torch.where(norm <= 1.0, y, inside)
+    """Inverse of :func:`contract` for (..., 3) points with ‖y‖∞ < E."""
+    norm = y.abs().amax(dim=-1, keepdim=True).clamp(1e-9, EXTENT - 1e-6)
+    outside = y / norm / (1.0 - (norm - 1.0) / OUTER)
+    return torch.where(norm <= 1.0, y, outside)
 
 
 def sample_depths(

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from spartn.nerf.field import DENSITY_UNIT, Field, FieldConfig, resolve_device
-from spartn.nerf.rays import camera_rays, inner_box, uncontract
+from spartn.nerf.rays import EXTENT, camera_rays, inner_box, uncontract
 from spartn.nerf.volrend import distortion_loss
 
 HASH_VERSION = "nerf-1"
@@ -55,7 +55,7 @@ def visibility_grid(field: Field, T_nerf_cam: np.ndarray, K: np.ndarray, H: int,
     Cells nobody saw can hold nothing the loss constrains; they are skipped forever (DVGO's mask cache).
     """
     o = field.config.occupancy_res
-    c = (torch.arange(o, device=field.device, dtype=torch.float32) + 0.5) * (4.0 / o) - 2.0
+    c = (torch.arange(o, device=field.device, dtype=torch.float32) + 0.5) * (2.0 * EXTENT / o) - EXTENT
     zz, yy, xx = torch.meshgrid(c, c, c, indexing="ij")
     y = torch.stack([xx, yy, zz], dim=-1).reshape(-1, 3)
     x_world = uncontract(y) * field.half_extent + field.centre

@@ -3,15 +3,24 @@
 import numpy as np
 import torch
 
-from spartn.nerf.rays import camera_rays, contract, inner_box, pixel_directions, sample_depths, uncontract
+from spartn.nerf.rays import (
+    EXTENT,
+    OUTER,
+    camera_rays,
+    contract,
+    inner_box,
+    pixel_directions,
+    sample_depths,
+    uncontract,
+)
 
 
 def test_contract_is_identity_inside_and_bounded_outside():
     x = torch.tensor([[0.3, -0.9, 0.1], [5.0, 0.0, 0.0], [-100.0, 20.0, 3.0]])
     y = contract(x)
     assert torch.allclose(y[0], x[0])
-    assert y.abs().max() < 2.0
-    assert torch.allclose(y[1], torch.tensor([1.8, 0.0, 0.0]))
+    assert y.abs().max() < EXTENT
+    assert torch.allclose(y[1], torch.tensor([1.0 + OUTER * 0.8, 0.0, 0.0]))
     assert torch.allclose(uncontract(y), x, rtol=1e-4)
 
 
