@@ -333,7 +333,8 @@ def audit_nerf(
 
     for r in report["fields"]:
         typer.echo(f"{r['demo']}: held-out PSNR {fmt(r.get('psnr_heldout'))} SSIM {fmt(r.get('ssim_heldout'))}, "
-                   f"perturbed PSNR {fmt(r.get('psnr_perturbed'))} SSIM {fmt(r.get('ssim_perturbed'))}"
+                   f"perturbed PSNR {fmt(r.get('psnr_perturbed'))} SSIM {fmt(r.get('ssim_perturbed'))} "
+                   f"(without far-plane pixels {fmt(r.get('psnr_perturbed_near'))})"
                    + ("  FLAGGED" if r["flagged"] else ""))
     typer.echo(f"mean: held-out {fmt(report['psnr_heldout_mean'])} dB, perturbed {fmt(report['psnr_perturbed_mean'])}"
                f" dB; {len(report['flagged'])} flagged below {floor} dB; wrote {nerfs / 'audit.json'}")
@@ -353,7 +354,7 @@ def bench_nerf_cmd(
     from spartn.nerf.audit import bench_nerf
 
     result = bench_nerf(demos, data=data, config=_nerf_config(iters, 4, seed), device=device, threads=threads,
-                        seed=seed)
+                        seed=seed, quiet=False)
     if as_json:
         typer.echo(json.dumps(result))
         return
