@@ -134,9 +134,11 @@ def _bench_demo(demo, camera, mask, oracle, noise_mm, noise_deg, nerf_steps, n_p
                 matcher, upsample, device, quiet, path) -> dict:
     T_true = calibration_poses(demo, camera)
     T_cal = corrupt_poses(T_true, noise_mm, noise_deg, seed=seed + 1) if (noise_mm or noise_deg) else T_true
+    start = time.perf_counter()
     sol = camera_poses(demo, camera, mask, method="colmap", T_world_cam=T_cal, matcher=matcher, seed=seed,
                        upsample=upsample, path=path)
     row = pose_report(demo, camera, mask, noise_mm, noise_deg, seed=seed, solution=sol)
+    row["seconds"] = time.perf_counter() - start  # COLMAP (all attempts) + alignment
     if not nerf_steps:
         return row
     fit, render, FieldConfig = _nerf_api()
