@@ -51,3 +51,12 @@ def test_estimate_mask_cli(scene_file, tmp_path):
     png = iio.imread(out)
     assert set(np.unique(png)) <= {0, 255}
     np.testing.assert_array_equal(png > 127, estimate_gripper_mask([scene_file[1].images], dilate=0))
+
+
+def test_gripper_shading_changes_do_not_hide_it(scene):
+    """A rigid gripper under a world-fixed light brightens and darkens as the hand turns (benchmark)."""
+    images = scene.images.astype(np.float32)
+    gain = np.linspace(0.6, 1.4, len(images))[:, None]
+    images[:, scene.gripper_mask] *= gain[..., None]
+    images = np.clip(images, 0, 255).astype(np.uint8)
+    assert iou(estimate_gripper_mask([images], dilate=0), scene.gripper_mask) >= 0.9

@@ -102,3 +102,10 @@ def test_poses_cli_bad_demo_is_one_line(scene_file):
                          capture_output=True, text=True)
     assert out.returncode == 2
     assert out.stderr.strip().count("\n") == 0 and "demo_7" in out.stderr
+
+
+def test_demo_poses_cover_every_step(scene):
+    demo, camera = _short_demo(scene, 6)
+    sol = camera_poses(demo, camera, scene.gripper_mask, method="calibration")
+    np.testing.assert_array_equal(sol.frames, np.arange(6))
+    np.testing.assert_allclose(sol.demo_poses(demo, camera), scene.T_world_cam)
