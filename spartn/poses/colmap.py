@@ -231,7 +231,7 @@ def colmap_poses(
     demo_names = [f"demo_{i:04d}.png" for i in range(len(images))]
     names = scan_names + demo_names
 
-    pycolmap.logging.minloglevel = 0 if verbose else 2
+    pycolmap.logging.minloglevel = 0 if verbose else 3  # quiet: our own errors say what failed
     pycolmap.set_random_seed(int(seed))
     with _workdir(workdir) as root:
         _write_inputs(root, names, np.concatenate([scan, images]), mask, upsample)
