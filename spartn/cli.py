@@ -253,6 +253,7 @@ def fit_nerf(
     steps: Annotated[str | None, typer.Option(help="Demo step range A-B to train on (default: static window).")] = None,
     iters: Annotated[int | None, typer.Option(help="Optimisation steps per field (default FieldConfig.steps).")] = None,
     holdout: Annotated[int, typer.Option(help="Hold out every k-th static-window frame for audit-nerf (0: none).")] = 0,
+    threads: Annotated[int | None, typer.Option(help="torch threads per fit (default cpu_count/workers).")] = None,
     seed: Annotated[int, typer.Option(help="Training seed.")] = 0,
     quiet: Annotated[bool, typer.Option(help="No progress bars.")] = False,
 ):
@@ -263,6 +264,10 @@ def fit_nerf(
         from spartn.nerf import fit
 
         views = read_transforms(transforms)
+        if threads:
+            import torch
+
+            torch.set_num_threads(threads)
         field = fit(views.images, views.T_nerf_cam, views.K, views.mask, config, device=device, quiet=quiet)
         path = field.save(out if out.suffix else out.with_suffix(".field"))
         typer.echo(f"wrote {path} ({field.info['fit_seconds']:.1f} s, train PSNR {field.info['train_psnr']:.1f} dB)")
@@ -273,7 +278,7 @@ def fit_nerf(
 
     step_list = parse_range(steps)
     paths = fit_many(dataset, parse_range(demos), out, config, workers=workers, ray_address=ray, quiet=quiet,
-                     device=device, steps=step_list)
+                     device=device, steps=step_list, threads=threads)
     typer.echo(f"wrote {len(paths)} fields to {out}")
 
 

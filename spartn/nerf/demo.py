@@ -90,7 +90,8 @@ def _fit_job(job: dict) -> str:
 
 
 def fit_many(dataset_path, demos: list[int] | None, out_dir, config: FieldConfig | None = None, workers: int = 1,
-             ray_address: str | None = None, quiet: bool = False, device=None, steps=None) -> dict[str, Path]:
+             ray_address: str | None = None, quiet: bool = False, device=None, steps=None,
+             threads: int | None = None) -> dict[str, Path]:
     """Fit (or reuse) a field per demo of a DESIGN §3 file (Alg. 1 lines 3–4), farmed out by ``map_jobs``.
 
     Args:
@@ -100,6 +101,7 @@ def fit_many(dataset_path, demos: list[int] | None, out_dir, config: FieldConfig
             ``cpu_count // workers`` torch threads, so results do not depend on the backend.
         ray_address: None (local pool), ``"local"`` or a Ray cluster address.
         steps: explicit step indices for every demo instead of each static window.
+        threads: torch threads per fit (default ``cpu_count // workers``; 1 is faster on a busy machine).
     Returns:
         ``{"demo_<i>": path}`` in demo order.
     """
@@ -118,7 +120,7 @@ def fit_many(dataset_path, demos: list[int] | None, out_dir, config: FieldConfig
         names = [demo_key(i) for i in demos]
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    threads = max(1, (os.cpu_count() or 1) // max(1, workers))
+    threads = threads or max(1, (os.cpu_count() or 1) // max(1, workers))
     dev = None if device is None else str(device)
     jobs = [{"dataset": str(dataset_path), "name": n, "out": str(field_path(out_dir, n)), "config": config.to_dict(),
              "threads": threads, "device": dev, "steps": None if steps is None else list(map(int, steps)),
