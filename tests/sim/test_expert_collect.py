@@ -111,3 +111,13 @@ def test_dart_noise_within_bounds_and_labels_are_expert_actions(tmp_path):
         scene.set_ee_pose(d.T_world_ee[k])
         assert pose_error(scene.ee_pose(), d.T_world_ee[k])[0] < 1e-3
         np.testing.assert_allclose(Expert().act(scene), d.actions[k], atol=0.05)
+
+
+def test_collect_output_does_not_depend_on_workers(tmp_path):
+    one = collect("random_010,random_321", episodes=2, seed=9, out=tmp_path / "w1.hdf5", quiet=True)
+    two = collect("random_010,random_321", episodes=2, seed=9, out=tmp_path / "w2.hdf5", workers=2, quiet=True)
+    (d1, _), (d2, _) = load_demos(one), load_demos(two)
+    for a, b in zip(d1, d2, strict=True):
+        assert a.object == b.object and a.success == b.success
+        np.testing.assert_array_equal(a.images, b.images)
+        np.testing.assert_array_equal(a.actions, b.actions)
