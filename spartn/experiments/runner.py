@@ -287,30 +287,35 @@ def run_experiment(
         return {"policies_trained": len(jobs)}
 
     def _train_dagger(m: Method, seed: int) -> None:
-        from spartn.sim.dagger import dagger
+        from spartn.sim.dagger import DaggerConfig, dagger
 
         unit = policy_dir(m, seed)
         dg = config.get("dagger", {"rounds": 1, "episodes_per_round": 10})
-        key = {"dagger": dg, "train": tr, "collect": col, "seed": seed, "image_aug": m.image_aug}
+        key = {"dagger": dg, "train": tr, "collect": col, "seed": seed}
         if cache.done("train", unit, key) is not None:
             return
         _log(quiet, f"train: DAgger seed {seed}, {dg['rounds']} rounds × {dg['episodes_per_round']} episodes")
-        ckpt = dagger(
-            data=demos_path,
-            objects=col["objects"],
-            rounds=int(dg["rounds"]),
-            episodes_per_round=int(dg["episodes_per_round"]),
-            steps=int(tr["steps"]),
-            seed=int(seed),
-            out=unit,
-            encoder=tr["encoder"],
-            loss=tr["loss"],
-            batch=int(tr["batch"]),
-            lr=float(tr["lr"]),
-            image_aug=m.image_aug,
-            quiet=True,
+        # Round 0 of DAgger is the plain BC policy of the same seed when this run trained one.
+        bc = policy_dir(parse_method("bc"), seed) / "done.json"
+        init = json.loads(bc.read_text())["checkpoint"] if bc.exists() else None
+        summary = dagger(
+            DaggerConfig(
+                data=demos_path,
+                out=unit,
+                objects=col["objects"],
+                rounds=int(dg["rounds"]),
+                episodes_per_round=int(dg["episodes_per_round"]),
+                steps=int(tr["steps"]),
+                encoder=tr["encoder"],
+                loss=tr["loss"],
+                batch=int(tr["batch"]),
+                lr=float(tr["lr"]),
+                seed=int(seed),
+                init_policy=init,
+                quiet=True,
+            )
         )
-        cache.mark(unit, key, {"checkpoint": str(ckpt)})
+        cache.mark(unit, key, {"checkpoint": summary["checkpoint"], "rounds": summary["rounds"]})
 
     timed("train", train_stage)
 
