@@ -24,6 +24,7 @@ ON_LINE_POS = 0.006
 ON_LINE_ROT = 0.06
 TABLE_CLEARANCE = 0.001
 STALL_STEPS = 3
+FLAT_TIP_CLEARANCE = 0.0015
 
 
 def _rz(theta: float) -> np.ndarray:
@@ -40,6 +41,34 @@ def step_towards(T_ee_target: np.ndarray, max_pos: float = MAX_STEP_POS, max_rot
     rotvec = Rotation.from_matrix(T_ee_target[:3, :3]).as_rotvec()
     n = max(1, int(np.ceil(max(np.linalg.norm(t) / max_pos, np.linalg.norm(rotvec) / max_rot) - 1e-9)))
     return make_pose(Rotation.from_rotvec(rotvec / n).as_matrix(), t / n)
+
+
+def flat_grasps(scene, T_world_obj: np.ndarray, n_dirs: int = 18) -> np.ndarray:
+    """Fallback top-down grasps for objects too flat for antipodal pairs that clear the table.
+
+    The fingers come straight down with their tips ``FLAT_TIP_CLEARANCE`` above the table, the finger axis
+    along the horizontal directions in which the object is narrow enough (< 7 cm), centred on the object's
+    extent along that axis. Returns ``T_obj_grasp`` (G, 4, 4), narrowest first.
+    """
+    from spartn.sim.grasps import FINGER_BOXES, object_hull
+
+    v = object_hull(scene.obj).vertices @ T_world_obj[:3, :3].T + T_world_obj[:3, 3]
+    tip = FINGER_BOXES[0][1][2]
+    out = []
+    for th in np.pi * np.arange(n_dirs) / n_dirs:
+        a = np.array([np.cos(th), np.sin(th), 0.0])
+        b = np.array([-np.sin(th), np.cos(th), 0.0])
+        pa, pb = v @ a, v @ b
+        width = pa.max() - pa.min()
+        if width > 0.07:
+            continue
+        centre = a * 0.5 * (pa.max() + pa.min()) + b * 0.5 * (pb.max() + pb.min())
+        centre[2] = TABLE_TOP_Z + FLAT_TIP_CLEARANCE + tip
+        z = np.array([0.0, 0.0, -1.0])
+        R = np.column_stack([np.cross(a, z), a, z])
+        out.append((width, invert(T_world_obj) @ make_pose(R, centre)))
+    out.sort(key=lambda wt: wt[0])
+    return np.stack([T for _, T in out]) if out else np.zeros((0, 4, 4))
 
 
 class Expert:
@@ -86,6 +115,12 @@ class Expert:
         feasible = (approach_down < -0.2) & (np.minimum(zmin_grasp, zmin_pre) > TABLE_TOP_Z + TABLE_CLEARANCE)
         if not feasible.any():
             feasible = np.minimum(zmin_grasp, zmin_pre) > TABLE_TOP_Z + TABLE_CLEARANCE
+        if not feasible.any():  # a flat object: no antipodal pair clears the table; pinch it from above
+            G = flat_grasps(scene, T_world_obj)
+            depth = np.full(len(G), 0.0)
+            Tw = T_world_obj @ G
+            approach_down = Tw[:, 2, 2]
+            feasible = np.ones(len(G), bool)
             if not feasible.any():
                 return None
         for T_banned in self._banned:  # grasps the arm could not get to (joint limits on the way)

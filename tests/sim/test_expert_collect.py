@@ -121,3 +121,22 @@ def test_collect_output_does_not_depend_on_workers(tmp_path):
         assert a.object == b.object and a.success == b.success
         np.testing.assert_array_equal(a.images, b.images)
         np.testing.assert_array_equal(a.actions, b.actions)
+
+
+def test_flat_object_is_pinched_from_above(scene):
+    """random_758 lies ~2 cm flat: no antipodal pair clears the table, the top-down fallback grasps it."""
+    from spartn.sim.expert import flat_grasps
+    from spartn.sim.grasps import gripper_corners
+
+    scene.reset(resolve_objects("random_758")[0], episode_seeds(0, 41)[0])
+    T_world_obj = scene.object_pose()
+    G = flat_grasps(scene, T_world_obj)
+    assert len(G) > 0
+    Tw = T_world_obj @ G
+    lowest = np.min((Tw[:, None, :3, :3] @ gripper_corners()[None, :, :, None])[..., 2, 0] + Tw[:, None, 2, 3], axis=1)
+    assert np.all(lowest > 0.0) and np.allclose(Tw[:, 2, 2], -1.0)
+    expert = Expert()
+    for _ in range(40):
+        if scene.step(expert.act(scene)):
+            break
+    assert scene.success
