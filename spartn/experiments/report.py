@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -140,6 +141,9 @@ def write_report(out: Path, config: dict, methods, seeds, timings: dict) -> dict
         from spartn.augment.figures import show_augmented
 
         show_augmented(aug, out / "collect" / "demos.hdf5", 0, report / "augmented_views.png")
-    videos = sorted((out / "eval").glob("*/seed_*/*/*.mp4"))
-    (report / "videos.txt").write_text("\n".join(str(v.relative_to(out)) for v in videos) + "\n")
+    # A few rollout videos per method (the first policy seed's), copied so the report folder stands alone.
+    (report / "videos").mkdir(exist_ok=True)
+    for m in methods:
+        for v in sorted((out / "eval" / m.name).glob("seed_*/*/videos/*.mp4"))[:2]:
+            shutil.copyfile(v, report / "videos" / f"{m.name}_{v.parent.parent.name}_{v.name}")
     return results

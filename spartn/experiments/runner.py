@@ -212,7 +212,7 @@ def run_experiment(
     def augment_stage():
         from spartn.augment import AugmentParams, augment
 
-        info_all = {}
+        info_all, ran = {}, 0
         for synth in synths:
             unit = out / "augment" / synth
             key = {"collect": col, "nerf": config.get("nerf", {}), "augment": aug_cfg, "synth": synth}
@@ -238,9 +238,11 @@ def run_experiment(
                 quiet=quiet,
             )
             info_all[synth] = cache.mark(unit, key, s)
+            ran += 1
         return {
             "frames_rendered": sum(i["samples"] for i in info_all.values()),
             "clipped_fraction": {k: round(v["clipped_fraction"], 4) for k, v in info_all.items()},
+            "cached": ran == 0,
         }
 
     if synths:
@@ -280,20 +282,18 @@ def run_experiment(
         paths = map_jobs(_train_job, jobs, workers=workers, ray_address=ray_address, desc="train", quiet=quiet)
         for (unit, key), ckpt in zip(units, paths, strict=True):
             cache.mark(unit, key, {"checkpoint": ckpt})
-        for m in methods:
-            if m.data == "dagger":
-                for seed in seeds:
-                    _train_dagger(m, seed)
-        return {"policies_trained": len(jobs)}
+        dagger_runs = sum(_train_dagger(m, seed) for m in methods if m.data == "dagger" for seed in seeds)
+        return {"policies_trained": len(jobs) + dagger_runs, "cached": not jobs and not dagger_runs}
 
-    def _train_dagger(m: Method, seed: int) -> None:
+    def _train_dagger(m: Method, seed: int) -> bool:
+        """Train DAgger for one seed unless cached; returns whether it ran."""
         from spartn.sim.dagger import DaggerConfig, dagger
 
         unit = policy_dir(m, seed)
         dg = config.get("dagger", {"rounds": 1, "episodes_per_round": 10})
         key = {"dagger": dg, "train": tr, "collect": col, "seed": seed}
         if cache.done("train", unit, key) is not None:
-            return
+            return False
         _log(quiet, f"train: DAgger seed {seed}, {dg['rounds']} rounds × {dg['episodes_per_round']} episodes")
         # Round 0 of DAgger is the plain BC policy of the same seed when this run trained one.
         bc = policy_dir(parse_method("bc"), seed) / "done.json"
@@ -316,6 +316,7 @@ def run_experiment(
             )
         )
         cache.mark(unit, key, {"checkpoint": summary["checkpoint"], "rounds": summary["rounds"]})
+        return True
 
     timed("train", train_stage)
 
@@ -348,7 +349,7 @@ def run_experiment(
         results = map_jobs(_eval_job, jobs, workers=workers, ray_address=ray_address, desc="eval", quiet=quiet)
         for (unit, key), r in zip(units, results, strict=True):
             cache.mark(unit, key, {"success_rate": r["success_rate"], "episodes": len(r["trials"])})
-        return {"episodes": sum(len(r["trials"]) for r in results)}
+        return {"episodes": sum(len(r["trials"]) for r in results), "cached": not jobs}
 
     timed("eval", eval_stage)
 

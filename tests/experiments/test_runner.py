@@ -1,0 +1,47 @@
+"""The whole pipeline at a toy scale: every stage runs, writes the report, and a re-run resumes from cache."""
+
+from __future__ import annotations
+
+import json
+
+from spartn.experiments import run_experiment
+
+TINY = [
+    "collect.episodes=2",
+    "collect.dart_episodes=0",
+    "nerf.steps=20",
+    "augment.n_aug=2",
+    "train.steps=10",
+    "train.batch=8",
+    "methods.run=['bc','spartn','ha']",
+    "eval.trials=1",
+    "eval.max_objects=1",
+    "eval.videos=1",
+    "experiment.workers=1",
+]
+
+
+def test_quick_pipeline_end_to_end_and_resume(tmp_path):
+    out = tmp_path / "run"
+    results = run_experiment("quick", out, overrides=TINY, quiet=True)
+    assert set(results["methods"]) == {"bc", "spartn", "ha"}
+    for cell in results["methods"].values():
+        rate = cell["heldout-ood"]
+        assert 0.0 <= rate["mean"] <= 1.0 and len(rate["seeds"]) == 1
+    assert (out / "results.md").read_text().count("| RGB |") == 3
+    assert json.loads((out / "results.json").read_text())["methods"] == results["methods"]
+    for name in ("success.png", "augmented_views.png"):
+        assert (out / "report" / name).stat().st_size > 1000
+    assert list((out / "report" / "videos").glob("*.mp4"))
+    for synth in ("nerf", "homography"):
+        assert (out / "augment" / synth / f"aug_{synth}.hdf5").exists()
+    timings = json.loads((out / "timings.json").read_text())
+    assert {"collect", "nerf", "augment", "train", "eval", "report"} <= set(timings)
+
+    # Resume: nothing is redone, and the numbers are the same.
+    marker = out / "policies" / "bc" / "seed_0" / "done.json"
+    before = marker.stat().st_mtime_ns
+    again = run_experiment("quick", out, overrides=TINY, quiet=True)
+    assert again["methods"] == results["methods"]
+    assert marker.stat().st_mtime_ns == before
+    assert json.loads((out / "timings.json").read_text())["train"] == timings["train"]
