@@ -89,3 +89,43 @@ def texture_path(name: str) -> Path:
         iio.imwrite(tmp, img)
         os.replace(tmp, path)
     return path
+
+
+def box_mesh(half_extents, cells_top: int, cells_side: int = 2) -> tuple[list, list, list, list]:
+    """A box centred at the origin as a triangle mesh whose faces are split into quads, each face's texture
+    coordinates spanning [0, 1]² (as PyBullet's ``GEOM_BOX`` maps a texture).
+
+    Why not ``GEOM_BOX``: TinyRenderer interpolates texture coordinates affinely in screen space, so a large
+    triangle seen in perspective shows its texture warped differently from every viewpoint — inconsistent
+    multi-view images that no radiance field or COLMAP model can fit. Small quads keep the warp below a pixel.
+
+    Args:
+        half_extents: (3,) half sizes in metres.
+        cells_top: quads per side on the top (+z) and bottom faces.
+        cells_side: quads per side on the four vertical faces.
+    Returns:
+        (vertices (V, 3), indices (3T,), uvs (V, 2), normals (V, 3)) as lists for ``createVisualShape``.
+    """
+    half = np.asarray(half_extents, dtype=np.float64)
+    verts, uvs, normals, idx = [], [], [], []
+    for axis in range(3):
+        for sign in (-1.0, 1.0):
+            cells = cells_top if axis == 2 else cells_side
+            u_ax, v_ax = [a for a in range(3) if a != axis]
+            if sign < 0:  # keep every face counter-clockwise seen from outside
+                u_ax, v_ax = v_ax, u_ax
+            g = np.linspace(-1.0, 1.0, cells + 1)
+            a, b = np.meshgrid(g, g, indexing="ij")
+            pts = np.zeros((a.size, 3))
+            pts[:, axis], pts[:, u_ax], pts[:, v_ax] = sign, a.ravel(), b.ravel()
+            base = len(verts)
+            verts.extend((pts * half).tolist())
+            uvs.extend(np.column_stack([(a.ravel() + 1) / 2, (b.ravel() + 1) / 2]).tolist())
+            n = np.zeros(3)
+            n[axis] = sign
+            normals.extend([n.tolist()] * a.size)
+            i, j = np.meshgrid(np.arange(cells), np.arange(cells), indexing="ij")
+            q00 = base + i.ravel() * (cells + 1) + j.ravel()
+            q10, q01, q11 = q00 + cells + 1, q00 + 1, q00 + cells + 2
+            idx.extend(np.column_stack([q00, q10, q11, q00, q11, q01]).ravel().tolist())
+    return verts, idx, uvs, normals

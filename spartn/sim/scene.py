@@ -45,6 +45,10 @@ TABLE_TOP_Z = 0.0
 TABLE_SIZE = (1.4, 1.4, 0.05)
 TABLE_CENTER_XY = (0.45, 0.0)
 FLOOR_Z = -0.25
+#: Quads per side of the table top (2.5 cm squares) and of the floor (25 cm): small enough that TinyRenderer's
+#: affine texture interpolation stays consistent across viewpoints (measured by COLMAP and NeRF fits).
+TABLE_MESH_CELLS = 56
+FLOOR_MESH_CELLS = 32
 ROBOT_BASE = (-0.05, 0.0, 0.003)
 
 PANDA_ARM_JOINTS = tuple(range(7))
@@ -164,18 +168,27 @@ class GraspScene:
         pb.setTimeStep(self.config.time_step, physicsClientId=c)
         half = np.asarray(TABLE_SIZE) / 2
         col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half.tolist(), physicsClientId=c)
-        vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half.tolist(), physicsClientId=c)
+        vis = self._box_visual(c, half, TABLE_MESH_CELLS)
         self._table = pb.createMultiBody(
             0, col, vis, [*TABLE_CENTER_XY, TABLE_TOP_Z - half[2]], physicsClientId=c
         )
         tex = pb.loadTexture(self._texture_files["table"], physicsClientId=c)
         pb.changeVisualShape(self._table, -1, textureUniqueId=tex, rgbaColor=[1, 1, 1, 1], physicsClientId=c)
         fhalf = [4.0, 4.0, 0.05]
-        fvis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=fhalf, physicsClientId=c)
+        fvis = self._box_visual(c, fhalf, FLOOR_MESH_CELLS)
         floor = pb.createMultiBody(0, -1, fvis, [0.0, 0.0, FLOOR_Z - fhalf[2]], physicsClientId=c)
         ftex = pb.loadTexture(self._texture_files["floor"], physicsClientId=c)
         pb.changeVisualShape(floor, -1, textureUniqueId=ftex, rgbaColor=[1, 1, 1, 1], physicsClientId=c)
         return self._table
+
+    @staticmethod
+    def _box_visual(c: int, half, cells: int) -> int:
+        """A finely split box visual (see :func:`spartn.sim.assets.box_mesh` for why not ``GEOM_BOX``)."""
+        from spartn.sim.assets import box_mesh
+
+        verts, idx, uvs, normals = box_mesh(half, cells)
+        return pb.createVisualShape(pb.GEOM_MESH, vertices=verts, indices=idx, uvs=uvs, normals=normals,
+                                    physicsClientId=c)
 
     def _load_object(self, c: int, obj: ObjectSpec, pos, quat) -> int:
         """The object as one convex-hull body centred on its hull centroid (the expert plans on the same hull)."""

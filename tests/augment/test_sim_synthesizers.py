@@ -66,7 +66,9 @@ def test_homography_agrees_with_oracle_at_a_pure_rotation(sim_demos, oracle):
     assert overlap.mean() > 0.5
     err_ha = np.abs(warped - truth)[overlap].mean()
     err_unwarped = np.abs(d.images[k].astype(int) - truth)[overlap].mean()
-    assert err_ha < 6.0, err_ha  # interpolation blur only (measured ≈ 3 / 255)
+    # Resampling floor: the truth against itself moved by half a pixel (bilinear blur of this texture).
+    half_px = np.abs(truth[:, 1:] - (truth[:, 1:] + truth[:, :-1]) / 2)[overlap[:, 1:]].mean()
+    assert err_ha < half_px, (err_ha, half_px)  # the warp is right to within interpolation blur
     assert err_ha < 0.5 * err_unwarped
 
 
