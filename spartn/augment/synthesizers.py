@@ -146,8 +146,9 @@ class NerfSynthesizer:
             from spartn.poses import camera_poses
 
             sol = camera_poses(demo, camera, gripper_mask, method="colmap", fallback=self.fallback)
-            T_nerf_world = np.median(np.asarray(sol.T_nerf_world).reshape(-1, 4, 4), axis=0)
-            beta, train_poses = float(sol.beta), sol.T_nerf_cam
+            # The field is metric in COLMAP's frame (sol.beta == 1); one world→field transform for the demo.
+            T_nerf_world, beta = sol.T_nerf_world_mean, float(sol.beta)
+            train_poses = sol.demo_poses(demo, camera)  # a pose for every step, as fit_demo expects
         cached = Path(self.nerf_dir) / f"{demo.name}.field" if self.nerf_dir else None
         if cached is not None and cached.exists() and self.poses == "calibration":
             fld = nerf.Field.load(cached, device=self.device)
