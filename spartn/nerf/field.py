@@ -18,7 +18,7 @@ import torch
 import torch.nn.functional as F
 
 from spartn.nerf import volrend
-from spartn.nerf.rays import EXTENT, contract, sample_depths
+from spartn.nerf.rays import EXTENT, OUTER, contract, sample_depths
 
 #: Density is per unit of contracted length × this factor, so its meaning survives coarse-to-fine upsampling.
 DENSITY_UNIT = 32.0
@@ -255,6 +255,71 @@ class Field(torch.nn.Module):
             active = active[new_trans > stop_transmittance]
         rgb = rgb + trans[:, None] * torch.sigmoid(self.background)
         return rgb, depth + trans * cfg.far, 1.0 - trans
+
+    @torch.inference_mode()
+    def render_rays_packed(self, rays: RayBundle):
+        """Inference-only rendering over packed lists of occupied samples (nerfacc-style).
+
+        All ``S = n_inner + n_outer`` samples of the R rays are placed at once; only the P samples whose
+        occupancy cell is occupied are gathered into a packed (P,) list and their density looked up
+        (one trilinear ``grid_sample``). Densities are scattered back to a dense (R, S) array (zero
+        elsewhere) for the exclusive-cumsum transmittance ``T_i = exp(−Σ_{j<i} σ_j δ_j)`` and weights
+        ``w_i = T_i (1 − exp(−σ_i δ_i))``; colour features are looked up only for the K ≤ P samples with
+        ``w_i > weight_threshold`` and index-added per ray: ``C = Σ_i w_i c_i + (1 − Σ_i w_i) c_bg``.
+
+        Differs from :meth:`render_rays_fast` only in not terminating rays early: the light it adds behind a
+        ray's termination point is at most ``stop_transmittance`` (1e-3), i.e. < 0.3/255 per channel.
+
+        Args:
+            rays: R rays.
+        Returns:
+            rgb (R, 3) in [0, 1] over the background, depth (R,) metres, opacity (R,).
+        """
+        cfg = self.config
+        t = sample_depths(rays.origins, rays.dirs, cfg.near, cfg.far, cfg.n_inner, cfg.n_outer)  # (R, S+1)
+        n_rays, n_s = t.shape[0], t.shape[1] - 1
+        x = torch.addcmul(rays.origins[:, None, :], t[..., None], rays.dirs[:, None, :])  # (R, S+1, 3)
+        # g = contract(x) / E as one per-point scale: s = 1/E inside, (1 + OUTER (1 − 1/n)) / (n E) outside.
+        n = x.abs().amax(dim=-1).clamp_min_(1e-9)
+        r = n.reciprocal()
+        s = torch.where(n <= 1.0, 1.0 / EXTENT, r.mul(OUTER / EXTENT).sub_((1.0 + OUTER) / EXTENT).mul_(-r))
+        g = x.mul_(s[..., None])  # (R, S+1, 3) grid coordinates in [-1, 1]
+        dg = g[:, 1:] - g[:, :-1]
+        s_delta = dg.square().sum(-1).sqrt_().mul_(EXTENT * DENSITY_UNIT)  # (R, S)
+        g_mid = dg.mul_(0.5).add_(g[:, :-1]).reshape(-1, 3)  # (R·S, 3)
+        o = self.occupancy.shape[0]
+        idx = g_mid.add(1.0).mul_(o / 2.0).long().clamp_(0, o - 1)
+        cells = (idx[:, 2] * o + idx[:, 1]) * o + idx[:, 0]
+        occ = self.occupancy.reshape(-1).index_select(0, cells).nonzero().squeeze(1)  # (P,)
+        sigma = s_delta.new_zeros(n_rays * n_s)
+        rgb = t.new_zeros(n_rays, 3)
+        if len(occ):
+            sigma.index_copy_(0, occ, F.softplus(self._grid(self.density, g_mid.index_select(0, occ))[0] + self.shift))
+        w = _weights(s_delta, sigma.reshape(n_rays, n_s))  # (R, S)
+        w_flat = w.reshape(-1)
+        keep = (w_flat > cfg.weight_threshold).nonzero().squeeze(1)  # (K,) ⊆ occupied samples
+        if len(keep):
+            rows = keep.div(n_s, rounding_mode="floor")
+            f = self._grid(self.features, g_mid.index_select(0, keep)).T  # (K, C)
+            if cfg.color == "rgb":
+                c = torch.sigmoid(f)
+            else:
+                vd = rays.viewdirs.index_select(0, rows)
+                basis = torch.cat([torch.full_like(vd[:, :1], _SH_C0), _SH_C1 * vd[:, [1, 2, 0]]], dim=-1)
+                c = torch.sigmoid((f.reshape(-1, 3, 4) * basis[:, None, :]).sum(-1))
+            rgb.index_add_(0, rows, c.mul_(w_flat.index_select(0, keep)[:, None]))
+        t_mid = (t[:, 1:] + t[:, :-1]).mul_(0.5)
+        depth = (w * t_mid).sum(-1)
+        trans = 1.0 - w.sum(-1)
+        rgb.addcmul_(trans[:, None], torch.sigmoid(self.background.detach()))
+        return rgb, depth.addcmul_(trans, torch.full_like(trans, cfg.far)), 1.0 - trans
+
+    @staticmethod
+    def _grid(grid: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
+        """Trilinear lookup of (1, C, R, R, R) at grid coordinates g (P, 3) in [-1, 1] → (C, P)."""
+        out = F.grid_sample(grid, g.reshape(1, 1, 1, -1, 3), mode="bilinear", padding_mode="border",
+                            align_corners=True)
+        return out.reshape(grid.shape[1], -1)
 
     def render_rays(self, rays: RayBundle, jitter: torch.Tensor | None = None):
         """Render rays: rgb (R, 3) in [0, 1], depth (R,) expected camera depth in metres (the background

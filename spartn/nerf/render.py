@@ -9,19 +9,31 @@ from spartn.nerf.field import Field
 from spartn.nerf.rays import pixel_directions
 
 
-@torch.no_grad()
-def render(field: Field, T_nerf_cam, K, H: int, W: int, batch: int = 1 << 16) -> tuple[np.ndarray, np.ndarray]:
+@torch.inference_mode()
+def render(field: Field, T_nerf_cam, K, H: int, W: int, batch: int | None = None,
+           method: str = "packed") -> tuple[np.ndarray, np.ndarray]:
     """Render images at camera poses, batched over poses and rays.
+
+    ``method="packed"`` (default) evaluates each chunk's occupied samples as one packed list
+    (:meth:`Field.render_rays_packed`, chunks of 4096 rays so the temporaries stay in cache);
+    ``method="dense"`` is the reference renderer (:meth:`Field.render_rays_fast`: depth chunks of 16
+    samples with early ray termination, chunks of 65536 rays). Both agree to < 1/255 except for rare
+    rounding flips (tests/nerf/test_render_fast.py).
 
     Args:
         field: a trained :class:`Field`.
         T_nerf_cam: (B, 4, 4) or (4, 4) OpenCV camera-to-field poses (sim: ``T_world_cam``).
         K: (3, 3) intrinsics; H, W: image size.
-        batch: rays per chunk (memory ∝ batch × samples per ray).
+        batch: rays per chunk (memory ∝ batch × samples per ray); None: the method's default.
+        method: "packed" or "dense".
     Returns:
         rgb (B, H, W, 3) uint8 and depth (B, H, W) float32 camera z-depth in metres (``far`` where nothing
         was hit); a (4, 4) pose gives (H, W, 3) and (H, W).
     """
+    if method not in ("packed", "dense"):
+        raise ValueError(f"unknown render method {method!r} (expected 'packed' or 'dense')")
+    if batch is None:
+        batch = 4096 if method == "packed" else 1 << 16
     T = np.asarray(T_nerf_cam, dtype=np.float64)
     single = T.ndim == 2
     T = T.reshape(-1, 4, 4)
@@ -38,7 +50,11 @@ def render(field: Field, T_nerf_cam, K, H: int, W: int, batch: int = 1 << 16) ->
         cam, pix = k // n_pix, k % n_pix
         dirs = torch.einsum("rij,rj->ri", Tt[cam, :3, :3], d_cam[pix])
         origins = Tt[cam, :3, 3]
-        c, d, _ = field.render_rays_fast(field.normalise_rays(origins, dirs))
+        rays = field.normalise_rays(origins, dirs)
+        if method == "packed":
+            c, d, _ = field.render_rays_packed(rays)
+        else:
+            c, d, _ = field.render_rays_fast(rays)
         rgb[lo:hi], depth[lo:hi] = c, d
     img = (rgb.clamp(0, 1) * 255 + 0.5).to(torch.uint8).reshape(len(T), H, W, 3).cpu().numpy()
     dep = depth.reshape(len(T), H, W).float().cpu().numpy()
