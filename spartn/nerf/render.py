@@ -15,7 +15,7 @@ def render(field: Field, T_nerf_cam, K, H: int, W: int, batch: int | None = None
     """Render images at camera poses, batched over poses and rays.
 
     ``method="packed"`` (default) evaluates each chunk's occupied samples as one packed list
-    (:meth:`Field.render_rays_packed`, chunks of 4096 rays so the temporaries stay in cache);
+    (:meth:`Field.render_rays_packed`; chunks of 4096 rays with one torch thread, 65536 with more);
     ``method="dense"`` is the reference renderer (:meth:`Field.render_rays_fast`: depth chunks of 16
     samples with early ray termination, chunks of 65536 rays). Both agree to < 1/255 except for rare
     rounding flips (tests/nerf/test_render_fast.py).
@@ -33,7 +33,9 @@ def render(field: Field, T_nerf_cam, K, H: int, W: int, batch: int | None = None
     if method not in ("packed", "dense"):
         raise ValueError(f"unknown render method {method!r} (expected 'packed' or 'dense')")
     if batch is None:
-        batch = 4096 if method == "packed" else 1 << 16
+        # One thread: small chunks keep the temporaries in cache. Several: big chunks, as each op is a
+        # parallel region whose barrier costs dearly on shared cores (2 threads, 8 views: 0.9 → 4.1 fps).
+        batch = 4096 if method == "packed" and torch.get_num_threads() == 1 else 1 << 16
     T = np.asarray(T_nerf_cam, dtype=np.float64)
     single = T.ndim == 2
     T = T.reshape(-1, 4, 4)
