@@ -8,13 +8,13 @@ from __future__ import annotations
 
 import os
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from spartn.augment.pipeline import AugmentParams, augment_demo
+from spartn.augment.pipeline import AugmentParams
+from spartn.augment.run import fit_and_augment
 from spartn.augment.synthesizers import make_synthesizer
 from spartn.data import load_demos
 
@@ -34,15 +34,10 @@ def bench_augment(data=None, demos: int = 2, n_aug: int = 20, synths=("homograph
             synth = make_synthesizer(name)
             frames, render_t, fit_t = 0, 0.0, 0.0
             for demo in loaded:
-                t0 = time.perf_counter()
-                state = synth.fit(demo, meta.camera, meta.gripper_mask)
-                t1 = time.perf_counter()
-                out, _ = augment_demo(demo, meta.camera, meta.gripper_mask, synth, state, params, meta.action_scale)
-                render_t += time.perf_counter() - t1
-                fit_t += t1 - t0
+                out, stats = fit_and_augment(demo, meta, synth, params)
+                render_t += stats["augment_seconds"]
+                fit_t += stats["fit_seconds"]
                 frames += len(out)
-                if callable(getattr(state, "close", None)):
-                    state.close()
             fps[name] = round(frames / render_t, 1) if render_t else None
             fit_s[name] = round(fit_t / max(len(loaded), 1), 2)
     return {

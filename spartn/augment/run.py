@@ -37,6 +37,20 @@ class AugmentJob:
     threads: int = 1
 
 
+def fit_and_augment(demo, meta, synth, params: AugmentParams) -> tuple:
+    """Fit ``synth`` on one demo and augment it; returns (augmented Demo, stats with ``samples``, ``clipped``,
+    ``fit_seconds`` and ``augment_seconds``). The synthesizer's state is closed afterwards (oracle scenes)."""
+    t0 = time.perf_counter()
+    state = synth.fit(demo, meta.camera, meta.gripper_mask)
+    t1 = time.perf_counter()
+    out, stats = augment_demo(demo, meta.camera, meta.gripper_mask, synth, state, params, meta.action_scale)
+    stats.update(fit_seconds=t1 - t0, augment_seconds=time.perf_counter() - t1)
+    close = getattr(state, "close", None)
+    if callable(close):
+        close()
+    return out, stats
+
+
 def run_job(job: AugmentJob) -> dict:
     """Augment one demo into its shard (top-level so process pools and Ray can pickle it)."""
     import torch
@@ -44,15 +58,8 @@ def run_job(job: AugmentJob) -> dict:
     torch.set_num_threads(job.threads)
     (demo,), meta = load_demos(job.dataset, [job.demo], check=False)
     synth = make_synthesizer(job.params.synthesizer, **job.synth_kwargs)
-    t0 = time.perf_counter()
-    state = synth.fit(demo, meta.camera, meta.gripper_mask)
-    t1 = time.perf_counter()
-    out, stats = augment_demo(demo, meta.camera, meta.gripper_mask, synth, state, job.params, meta.action_scale)
-    t2 = time.perf_counter()
-    close = getattr(state, "close", None)
-    if callable(close):
-        close()
-    stats.update(demo=job.demo, fit_seconds=t1 - t0, augment_seconds=t2 - t1)
+    out, stats = fit_and_augment(demo, meta, synth, job.params)
+    stats["demo"] = job.demo
     write_shard(shard_path(Path(job.out), job.demo), out, meta, job.digest, stats)
     return stats
 

@@ -9,14 +9,12 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from pathlib import Path
 
 import h5py
-import numpy as np
 
 from spartn.data import DatasetMeta, DatasetWriter, Demo
-from spartn.data.schema import GRIPPER_MASK_PATH, SPARTN_VERSION, demo_index
+from spartn.data.schema import demo_index
 
 
 def params_hash(source: Path, attrs: dict) -> str:
@@ -67,30 +65,19 @@ def read_shard_stats(path: Path) -> dict:
 
 
 def merge_shards(out: Path, shards: list[Path], meta: DatasetMeta, attrs: dict, valid: list[str]) -> Path:
-    """Copy every shard's ``data/demo_<i>`` into a new file at ``out`` (atomic) with the set's attributes."""
-    out = Path(out)
-    tmp = out.with_name(f"{out.name}.tmp-{os.getpid()}")
-    try:
-        with h5py.File(tmp, "w") as f:
-            data = f.create_group("data")
-            total = 0
-            for shard in shards:
-                with h5py.File(shard, "r") as s:
-                    for name in s["data"]:
-                        s.copy(s["data"][name], data, name=name)
-                        total += int(s["data"][name].attrs["num_samples"])
-            names = sorted(data.keys(), key=demo_index)
-            data.attrs["total"] = total
-            data.attrs["env_args"] = json.dumps(meta.env_args)
-            data.attrs["action_scale"] = np.asarray(meta.action_scale, dtype=np.float64)
-            data.attrs["spartn_version"] = SPARTN_VERSION
-            for k, v in attrs.items():
-                data.attrs[k] = json.dumps(v) if isinstance(v, dict | list) else v
-            valid_here = [n for n in names if n in set(valid)]
-            f.create_dataset("mask/train", data=np.array([n for n in names if n not in set(valid)], dtype="S"))
-            f.create_dataset("mask/valid", data=np.array(valid_here, dtype="S"))
-            f.create_dataset(GRIPPER_MASK_PATH, data=np.asarray(meta.gripper_mask, dtype=bool))
-        os.replace(tmp, out)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return out
+    """Copy every shard's ``data/demo_<i>`` into a new file at ``out`` (atomic) with the set's attributes;
+    the source's validation demos stay validation demos."""
+    names = []
+    for shard in shards:
+        with h5py.File(shard, "r") as s:
+            names.extend(s["data"].keys())
+    merged = DatasetMeta(
+        camera=meta.camera, gripper_mask=meta.gripper_mask, action_scale=meta.action_scale,
+        env_args=meta.env_args, attrs=attrs, valid=[n for n in names if n in set(valid)],
+    )
+    with DatasetWriter(out, merged, valid_fraction=0.0) as w:
+        for shard in sorted(shards, key=lambda p: demo_index(p.stem)):
+            with h5py.File(shard, "r") as s:
+                for name in sorted(s["data"].keys(), key=demo_index):
+                    w.copy_demo(s["data"][name])
+    return Path(out)

@@ -100,6 +100,16 @@ class DatasetWriter:
         self.names.append(demo.name)
         self.total += n
 
+    def copy_demo(self, group: h5py.Group) -> None:
+        """Copy an already-written ``data/demo_<i>`` group (e.g. from a per-demo shard) into this file as is."""
+        f = self._file
+        if f is None:
+            raise RuntimeError("DatasetWriter.copy_demo called outside its `with` block")
+        name = group.name.rsplit("/", 1)[1]
+        group.file.copy(group, f["data"], name=name)
+        self.names.append(name)
+        self.total += int(group.attrs["num_samples"])
+
     def __exit__(self, exc_type, exc, tb) -> None:
         f, self._file = self._file, None
         try:
