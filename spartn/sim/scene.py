@@ -95,9 +95,16 @@ class SceneConfig:
     lift_substeps: int = 24
     contact_substeps: int = 8
     light_direction: tuple[float, float, float] = (0.4, -0.3, 1.0)
+    #: Render s×s sub-pixels per pixel and average them (a real sensor integrates light over each pixel).
+    #: TinyRenderer point-samples pixel centres, so at 1 the fine table texture aliases differently in every
+    #: view: a 96×96 frame agrees with an 8×-supersampled one to only 25 dB, which caps any radiance field
+    #: fitted to the views. 2 gives 33.6 dB at ~2.5× the render cost.
+    supersample: int = 2
 
     @classmethod
     def from_dict(cls, d: dict | None) -> SceneConfig:
+        if d:  # a config saved before supersampling existed was rendered at one sample per pixel
+            d = {"supersample": 1, **d}
         d = dict(d or {})
         known = {f for f in cls.__dataclass_fields__}
         cfg = cls(**{k: v for k, v in d.items() if k in known})
@@ -563,16 +570,25 @@ class GraspScene:
 
     def _render(self, c: int, T_world_cam: np.ndarray, depth: bool, seg: bool = False):
         cfg = self.config
+        s, H, W = int(cfg.supersample), cfg.height, cfg.width
         flags = 0 if seg else pb.ER_NO_SEGMENTATION_MASK
+        # The projection depends on the field of view and aspect only, so s·H × s·W is the same camera, finer.
         _, _, rgba, zbuf, segbuf = pb.getCameraImage(
-            cfg.width, cfg.height, viewMatrix=view_matrix(T_world_cam), projectionMatrix=self._proj,
+            W * s, H * s, viewMatrix=view_matrix(T_world_cam), projectionMatrix=self._proj,
             shadow=0, lightDirection=list(cfg.light_direction), lightAmbientCoeff=0.6, lightDiffuseCoeff=0.45,
             lightSpecularCoeff=0.0, renderer=pb.ER_TINY_RENDERER, flags=flags, physicsClientId=c,
         )
-        rgb = np.asarray(rgba, dtype=np.uint8).reshape(cfg.height, cfg.width, 4)[..., :3].copy()
-        d = linearize_depth(np.reshape(zbuf, (cfg.height, cfg.width)), cfg.near, cfg.far) if depth else None
-        if seg:
-            return rgb, d, np.reshape(np.asarray(segbuf), (cfg.height, cfg.width))
+        rgba = np.asarray(rgba, dtype=np.uint8).reshape(H, s, W, s, 4)
+        if s == 1:
+            rgb = rgba[:, 0, :, 0, :3].copy()
+        else:  # box filter over each pixel's s×s sub-pixels
+            rgb = np.rint(rgba[..., :3].mean(axis=(1, 3), dtype=np.float32)).astype(np.uint8)
+        d = None
+        if depth:
+            d = linearize_depth(np.reshape(zbuf, (H, s, W, s)), cfg.near, cfg.far).mean(axis=(1, 3))
+            d = d.astype(np.float32)
+        if seg:  # (H, s, W, s): the body id of every sub-pixel
+            return rgb, d, np.reshape(np.asarray(segbuf), (H, s, W, s))
         return rgb, d
 
     def _compute_mask(self) -> np.ndarray:
@@ -594,7 +610,9 @@ class GraspScene:
             _, _, segbuf = probe._render(c, probe.ee_pose() @ self.T_ee_cam, depth=False, seg=True)
         finally:
             pb.disconnect(physicsClientId=c)
-        return binary_dilation((segbuf & ((1 << 24) - 1)) == robot, iterations=1)
+        # A pixel is the robot's if any of its sub-pixels is: blended edge pixels carry gripper colour too.
+        robot_px = ((segbuf & ((1 << 24) - 1)) == robot).any(axis=(1, 3))
+        return binary_dilation(robot_px, iterations=1)
 
 
 def wrist_panda_urdf() -> str:

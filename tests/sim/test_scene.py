@@ -157,3 +157,35 @@ def test_user_paths_and_globs_are_scaled_to_fit():
     for o in objs:
         v = _mesh_vertices(o.path) * o.scale
         assert np.max(v.max(0) - v.min(0)) == pytest.approx(FIT_EXTENT, rel=1e-4)
+
+
+def test_supersampled_frame_is_the_box_filter_of_a_finer_render(duck):
+    """supersample=2 at 48×48 averages each pixel's 2×2 sub-pixels of the same camera rendered at 96×96."""
+    import dataclasses
+
+    fine_cfg = dataclasses.replace(SceneConfig(), supersample=1)
+    coarse_cfg = dataclasses.replace(SceneConfig(), height=48, width=48, supersample=2)
+    with GraspScene(fine_cfg) as fine, GraspScene(coarse_cfg) as coarse:
+        fine.reset(duck, 4)
+        coarse.reset(duck, 4)
+        T = fine.ee_pose() @ fine.T_ee_cam
+        big, big_depth = fine.render_wrist(T)
+        small, small_depth = coarse.render_wrist(T)
+    expect = big.reshape(48, 2, 48, 2, 3).astype(np.float32).mean(axis=(1, 3))
+    assert small.shape == (48, 48, 3) and small.dtype == np.uint8
+    assert np.abs(small.astype(np.float32) - expect).max() <= 0.5 + 1e-3
+    np.testing.assert_allclose(small_depth, big_depth.reshape(48, 2, 48, 2).mean(axis=(1, 3)), rtol=1e-5)
+    # Anti-aliasing is real: the point-sampled 48×48 frame differs from the filtered one.
+    with GraspScene(dataclasses.replace(coarse_cfg, supersample=1)) as point:
+        point.reset(duck, 4)
+        aliased, _ = point.render_wrist(T)
+    assert np.abs(aliased.astype(np.float32) - expect).mean() > 2 * np.abs(small.astype(np.float32) - expect).mean()
+
+
+def test_supersample_default_and_legacy_configs():
+    assert SceneConfig().supersample == 2
+    assert SceneConfig.from_dict(None).supersample == 2
+    legacy = {k: v for k, v in SceneConfig().to_dict().items() if k != "supersample"}
+    assert SceneConfig.from_dict(legacy).supersample == 1  # rendered before supersampling existed
+    assert SceneConfig.from_dict({**legacy, "supersample": 3}).supersample == 3
+
