@@ -72,7 +72,9 @@ class Cache:
         info = json.loads(marker.read_text())
         return info if info.get("key") == _digest(key) else None
 
-    def mark(self, unit: Path, key, info: dict) -> dict:
+    @staticmethod
+    def mark(unit: Path, key, info: dict) -> dict:
+        unit = Path(unit)
         unit.mkdir(parents=True, exist_ok=True)
         tmp = unit / f"done.json.tmp-{os.getpid()}"
         tmp.write_text(json.dumps({"key": _digest(key), **info}, indent=2, default=str))
@@ -88,20 +90,28 @@ def _log(quiet: bool, msg: str) -> None:
 
 
 def _train_job(job: dict) -> str:
+    """Train one policy and mark its unit done at once, so a run killed mid-stage keeps every finished policy."""
     from spartn.policy import TrainConfig, train
 
-    return str(train(TrainConfig(**job)))
+    job = dict(job)
+    unit, key = job.pop("_unit"), job.pop("_key")
+    ckpt = str(train(TrainConfig(**job)))
+    Cache.mark(unit, key, {"checkpoint": ckpt})
+    return ckpt
 
 
 def _eval_job(job: dict) -> dict:
+    """Evaluate one policy on one set and mark its unit done at once (see :func:`_train_job`)."""
     import torch
 
     from spartn.eval.rollout import evaluate
     from spartn.policy import Policy
 
+    job = dict(job)
+    unit, key = job.pop("_unit"), job.pop("_key")
     torch.set_num_threads(1)
     policy = Policy.load(job["checkpoint"])
-    return evaluate(
+    result = evaluate(
         policy,
         job["objects"],
         trials=job["trials"],
@@ -111,6 +121,8 @@ def _eval_job(job: dict) -> dict:
         workers=1,
         quiet=True,
     )
+    Cache.mark(unit, key, {"success_rate": result["success_rate"], "episodes": len(result["trials"])})
+    return result
 
 
 def run_experiment(
@@ -253,7 +265,7 @@ def run_experiment(
         return out / "policies" / m.name / f"seed_{seed}"
 
     def train_stage():
-        jobs, units = [], []
+        jobs = []
         threads = max(1, (os.cpu_count() or 1) // max(1, workers))
         for m in methods:
             if m.data == "dagger":
@@ -276,12 +288,9 @@ def run_experiment(
                 }
                 key = {"job": job, "collect": col, "augment": aug_cfg if aug else None}
                 if cache.done("train", policy_dir(m, seed), key) is None:
-                    jobs.append({**job, "threads": threads})
-                    units.append((policy_dir(m, seed), key))
+                    jobs.append({**job, "threads": threads, "_unit": str(policy_dir(m, seed)), "_key": key})
         _log(quiet, f"train: {len(jobs)} BC policies ({tr['encoder']}, {tr['steps']} steps)")
-        paths = map_jobs(_train_job, jobs, workers=workers, ray_address=ray_address, desc="train", quiet=quiet)
-        for (unit, key), ckpt in zip(units, paths, strict=True):
-            cache.mark(unit, key, {"checkpoint": ckpt})
+        map_jobs(_train_job, jobs, workers=workers, ray_address=ray_address, desc="train", quiet=quiet)
         dagger_runs = sum(_train_dagger(m, seed) for m in methods if m.data == "dagger" for seed in seeds)
         return {"policies_trained": len(jobs) + dagger_runs, "cached": not jobs and not dagger_runs}
 
@@ -324,7 +333,7 @@ def run_experiment(
     def eval_stage():
         from spartn.sim.objects import resolve_objects
 
-        jobs, units = [], []
+        jobs = []
         for set_name in ev["sets"]:
             limit = int(ev.get("max_objects", 0))
             # A limited set is the first `limit` objects (fixed order): every method sees the same ones.
@@ -343,12 +352,9 @@ def run_experiment(
                     }
                     key = {"job": job, "train": tr, "mtime": os.path.getmtime(ckpt)}
                     if cache.done("eval", unit, key) is None:
-                        jobs.append(job)
-                        units.append((unit, key))
+                        jobs.append({**job, "_unit": str(unit), "_key": key})
         _log(quiet, f"eval: {len(jobs)} policy × set evaluations, {ev['trials']} trials per object")
         results = map_jobs(_eval_job, jobs, workers=workers, ray_address=ray_address, desc="eval", quiet=quiet)
-        for (unit, key), r in zip(units, results, strict=True):
-            cache.mark(unit, key, {"success_rate": r["success_rate"], "episodes": len(r["trials"])})
         return {"episodes": sum(len(r["trials"]) for r in results), "cached": not jobs}
 
     timed("eval", eval_stage)

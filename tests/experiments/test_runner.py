@@ -45,3 +45,28 @@ def test_quick_pipeline_end_to_end_and_resume(tmp_path):
     assert again["methods"] == results["methods"]
     assert marker.stat().st_mtime_ns == before
     assert json.loads((out / "timings.json").read_text())["train"] == timings["train"]
+
+    # A run killed mid-stage keeps every unit that finished: policies are marked done one by one.
+    import pytest
+
+    import spartn.policy
+
+    real_train = spartn.policy.train
+    changed = [o for o in TINY if not o.startswith("train.steps")] + ["train.steps=11"]
+
+    def train_until_ha(cfg):
+        if "/ha/" in str(cfg.out):
+            raise KeyboardInterrupt("killed")
+        return real_train(cfg)
+
+    spartn.policy.train = train_until_ha
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_experiment("quick", out, overrides=changed, quiet=True)
+    finally:
+        spartn.policy.train = real_train
+    after_kill = marker.stat().st_mtime_ns
+    assert after_kill != before  # retrained for the new step count, and marked before the kill
+    run_experiment("quick", out, overrides=changed, quiet=True)
+    assert marker.stat().st_mtime_ns == after_kill
+    assert (out / "policies" / "ha" / "seed_0" / "done.json").exists()
