@@ -54,6 +54,13 @@ def oracle_renderer(demo, camera):
     return scene.render_wrist, scene.close
 
 
+def _oracle_far(demo) -> float:
+    """The simulator camera's far plane (metres) the demo was rendered with (the benchmark's default: 2 m)."""
+    attrs = demo.attrs.get("scene")
+    attrs = json.loads(attrs) if isinstance(attrs, str) else (attrs or {})
+    return float((attrs.get("config") or {}).get("far", 2.0))
+
+
 def audit_field(field: Field, demo, camera, gripper_mask, alpha: float = 0.2, beta: float = 0.003,
                 per_step: int = 2, seed: int = 0, oracle=None) -> dict:
     """PSNR/SSIM of one field on its held-out frames and at SPARTN perturbations (oracle permitting)."""
@@ -75,9 +82,10 @@ def audit_field(field: Field, demo, camera, gripper_mask, alpha: float = 0.2, be
         # The renderer clips at the far plane by camera z-depth, which changes when the camera rotates:
         # floor that every training view clipped (white) can appear in a perturbed view. No static field
         # can know it, so also report the score without pixels whose oracle depth is within 10% of far.
-        far_px = np.asarray(gripper_mask, bool)[None] | (o_depth >= 0.9 * field.config.far)
+        clipped = o_depth >= 0.9 * _oracle_far(demo)
+        far_px = np.asarray(gripper_mask, bool)[None] | clipped
         out["psnr_perturbed_near"] = psnr(r, o, far_px)
-        out["far_pixel_fraction"] = float(np.mean(o_depth >= 0.9 * field.config.far))
+        out["far_pixel_fraction"] = float(np.mean(clipped))
     return out
 
 

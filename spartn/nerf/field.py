@@ -43,7 +43,7 @@ class FieldConfig:
     occupancy_threshold: float = 1e-3
     color: str = "rgb"  # "rgb" (diffuse) or "sh1" (view-dependent, degree-1 spherical harmonics)
     near: float = 0.035
-    far: float = 2.0
+    far: float = 50.0  # the contracted outer shell reaches it, so sky and far floor are opaque geometry
     inner_depth: float = 0.25
     n_inner: int = 48
     n_outer: int = 16
@@ -55,7 +55,11 @@ class FieldConfig:
     tv_every: int = 4
     tv_until: float = 0.8  # fraction of steps after which TV is switched off (fine detail last)
     alpha_init: float = 0.01
-    opacity_entropy: float = 0.01  # binary-opacity prior on each ray's background weight (DVGO)
+    #: Train against a fresh random colour per ray behind the field (the learned background is then only
+    #: rendered through whatever transmittance is left). With a fixed background the colour of the table
+    #: seen through a nearly transparent field is a cheap minimum: fields stayed ~10 % opaque, foggy.
+    random_background: bool = True
+    opacity_entropy: float = 0.0  # binary-opacity prior on each ray's background weight (DVGO)
     distortion: float = 0.0  # weight of the distortion loss (per ray, contracted distance / DENSITY_UNIT)
     weight_threshold: float = 1e-4  # skip colour lookups for samples whose weight is below this
     seed: int = 0
@@ -174,7 +178,8 @@ class Field(torch.nn.Module):
         return 0.5 * (y_edges[:, 1:] + y_edges[:, :-1]), s_delta, 0.5 * (t[:, 1:] + t[:, :-1])
 
     def composite(self, y_mid: torch.Tensor, s_delta: torch.Tensor, viewdirs: torch.Tensor,
-                  cells: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+                  cells: torch.Tensor | None = None, background: torch.Tensor | None = None
+                  ) -> tuple[torch.Tensor, torch.Tensor]:
         """Volume-render sampled rays (Alg. 1 "NeRF-Render").
 
         Samples in unoccupied cells get zero density without touching the grids; colour is looked up only
@@ -208,7 +213,8 @@ class Field(torch.nn.Module):
                 self._cell_weight.scatter_reduce_(0, cells.reshape(-1).index_select(0, occ),
                                                   w_flat.detach().index_select(0, occ), "amax")
         opacity = weights.sum(-1, keepdim=True)
-        return volrend.composite_background(rgb, opacity, torch.sigmoid(self.background)), weights
+        bg = torch.sigmoid(self.background) if background is None else background
+        return volrend.composite_background(rgb, opacity, bg), weights
 
     @torch.no_grad()
     def render_rays_fast(self, rays: RayBundle, chunk: int = 16, stop_transmittance: float = 1e-3):

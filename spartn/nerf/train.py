@@ -186,7 +186,8 @@ def fit(images, T_nerf_cam, K, mask=None, config: FieldConfig | None = None, dev
 
         idx = torch.randint(len(origins), (config.rays_per_step,), generator=gen, device=dev)
         s_delta = sd_all[idx]
-        rgb, weights = field.composite(y_all[idx], s_delta, vd_all[idx], cell_all[idx].long())
+        bg = torch.rand(len(idx), 3, generator=gen, device=dev) if config.random_background else None
+        rgb, weights = field.composite(y_all[idx], s_delta, vd_all[idx], cell_all[idx].long(), background=bg)
         mse = torch.mean((rgb - target[idx]) ** 2)
         loss = mse
         if config.opacity_entropy > 0:
