@@ -100,6 +100,17 @@ def _train_job(job: dict) -> str:
     return ckpt
 
 
+def _dagger_job(job: dict) -> str:
+    """One seed's DAgger run (rounds of rollouts, expert labels, retraining), marked done when it ends."""
+    from spartn.sim.dagger import DaggerConfig, dagger
+
+    job = dict(job)
+    unit, key = job.pop("_unit"), job.pop("_key")
+    summary = dagger(DaggerConfig(**job))
+    Cache.mark(unit, key, {"checkpoint": summary["checkpoint"], "rounds": summary["rounds"]})
+    return summary["checkpoint"]
+
+
 def _eval_job(job: dict) -> dict:
     """Evaluate one policy on one set and mark its unit done at once (see :func:`_train_job`)."""
     import torch
@@ -291,41 +302,42 @@ def run_experiment(
                     jobs.append({**job, "threads": threads, "_unit": str(policy_dir(m, seed)), "_key": key})
         _log(quiet, f"train: {len(jobs)} BC policies ({tr['encoder']}, {tr['steps']} steps)")
         map_jobs(_train_job, jobs, workers=workers, ray_address=ray_address, desc="train", quiet=quiet)
-        dagger_runs = sum(_train_dagger(m, seed) for m in methods if m.data == "dagger" for seed in seeds)
-        return {"policies_trained": len(jobs) + dagger_runs, "cached": not jobs and not dagger_runs}
+        dagger_jobs = [j for m in methods if m.data == "dagger" for seed in seeds
+                       if (j := _dagger_job_for(m, seed)) is not None]
+        if dagger_jobs:
+            dg = config.get("dagger", {})
+            _log(quiet, f"train: DAgger for {len(dagger_jobs)} seed(s), {dg.get('rounds')} rounds × "
+                        f"{dg.get('episodes_per_round')} episodes")
+        map_jobs(_dagger_job, dagger_jobs, workers=workers, ray_address=ray_address, desc="dagger", quiet=quiet)
+        return {"policies_trained": len(jobs) + len(dagger_jobs), "cached": not jobs and not dagger_jobs}
 
-    def _train_dagger(m: Method, seed: int) -> bool:
-        """Train DAgger for one seed unless cached; returns whether it ran."""
-        from spartn.sim.dagger import DaggerConfig, dagger
-
+    def _dagger_job_for(m: Method, seed: int) -> dict | None:
+        """The DAgger job of one seed, or None when cached."""
         unit = policy_dir(m, seed)
         dg = config.get("dagger", {"rounds": 1, "episodes_per_round": 10})
         key = {"dagger": dg, "train": tr, "collect": col, "seed": seed}
         if cache.done("train", unit, key) is not None:
-            return False
-        _log(quiet, f"train: DAgger seed {seed}, {dg['rounds']} rounds × {dg['episodes_per_round']} episodes")
+            return None
         # Round 0 of DAgger is the plain BC policy of the same seed when this run trained one.
         bc = policy_dir(parse_method("bc"), seed) / "done.json"
         init = json.loads(bc.read_text())["checkpoint"] if bc.exists() else None
-        summary = dagger(
-            DaggerConfig(
-                data=demos_path,
-                out=unit,
-                objects=col["objects"],
-                rounds=int(dg["rounds"]),
-                episodes_per_round=int(dg["episodes_per_round"]),
-                steps=int(tr["steps"]),
-                encoder=tr["encoder"],
-                loss=tr["loss"],
-                batch=int(tr["batch"]),
-                lr=float(tr["lr"]),
-                seed=int(seed),
-                init_policy=init,
-                quiet=True,
-            )
-        )
-        cache.mark(unit, key, {"checkpoint": summary["checkpoint"], "rounds": summary["rounds"]})
-        return True
+        return {
+            "_unit": str(unit),
+            "_key": key,
+            "data": str(demos_path),
+            "out": str(unit),
+            "objects": col["objects"],
+            "rounds": int(dg["rounds"]),
+            "episodes_per_round": int(dg["episodes_per_round"]),
+            "steps": int(tr["steps"]),
+            "encoder": tr["encoder"],
+            "loss": tr["loss"],
+            "batch": int(tr["batch"]),
+            "lr": float(tr["lr"]),
+            "seed": int(seed),
+            "init_policy": init,
+            "quiet": True,
+        }
 
     timed("train", train_stage)
 
