@@ -15,29 +15,10 @@ results come back in job order whatever the backend.
 from __future__ import annotations
 
 import os
-import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
-
-def _progress(total: int, desc: str, quiet: bool):
-    if quiet or not sys.stderr.isatty() or total == 0:
-        return None
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-    bar = Progress(TextColumn(desc), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(), transient=True)
-    bar.start()
-    return bar, bar.add_task(desc, total=total)
-
-
-def _advance(bar) -> None:
-    if bar is not None:
-        bar[0].update(bar[1], advance=1)
-
-
-def _close(bar) -> None:
-    if bar is not None:
-        bar[0].stop()
+from spartn.progress import progress_bar
 
 
 def default_num_gpus(workers: int) -> float:
@@ -76,13 +57,13 @@ def map_jobs(
     jobs = list(jobs)
     if ray_address is not None:
         return _map_ray(fn, jobs, workers, ray_address, num_gpus_per_task, desc, quiet)
-    bar = _progress(len(jobs), desc, quiet)
-    try:
+    with progress_bar(quiet or not jobs, transient=True) as bar:
+        task = bar.add_task(desc, total=len(jobs))
         if workers <= 1 or len(jobs) <= 1:
             out = []
             for job in jobs:
                 out.append(fn(job))
-                _advance(bar)
+                bar.advance(task)
             return out
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -92,10 +73,8 @@ def map_jobs(
             futures = {pool.submit(fn, job): i for i, job in enumerate(jobs)}
             for fut in as_completed(futures):
                 results[futures[fut]] = fut.result()
-                _advance(bar)
+                bar.advance(task)
         return results
-    finally:
-        _close(bar)
 
 
 def _map_ray(fn, jobs, workers, ray_address, num_gpus_per_task, desc, quiet) -> list[Any]:
@@ -113,8 +92,10 @@ def _map_ray(fn, jobs, workers, ray_address, num_gpus_per_task, desc, quiet) -> 
         started = True
     gpus = default_num_gpus(workers) if num_gpus_per_task is None else float(num_gpus_per_task)
     remote = ray.remote(num_cpus=1, num_gpus=gpus)(fn)
-    bar = _progress(len(jobs), desc, quiet)
     try:
+        bar = progress_bar(quiet or not jobs, transient=True)
+        task = bar.add_task(desc, total=len(jobs))
+        bar.start()
         refs = [remote.remote(job) for job in jobs]
         index = {ref: i for i, ref in enumerate(refs)}
         results: list[Any] = [None] * len(jobs)
@@ -123,9 +104,9 @@ def _map_ray(fn, jobs, workers, ray_address, num_gpus_per_task, desc, quiet) -> 
             done, pending = ray.wait(pending, num_returns=1)
             for ref in done:
                 results[index[ref]] = ray.get(ref)
-                _advance(bar)
+                bar.advance(task)
         return results
     finally:
-        _close(bar)
+        bar.stop()
         if started:
             ray.shutdown()

@@ -214,7 +214,7 @@ def evaluate(policy, objects, trials: int, seed: int, out_dir, videos: int = 0, 
         the results dict: ``success_rate`` (0–1), ``stderr``, ``per_object`` {name: rate},
         ``trials`` [{object, trial, seed, success, steps}], ``policy``, ``objects``, ``seed``, ``n_trials``.
     """
-    from spartn.sim.collect import progress
+    from spartn.progress import progress_bar
     from spartn.sim.scene import SceneConfig
 
     if trials <= 0:
@@ -231,7 +231,7 @@ def evaluate(policy, objects, trials: int, seed: int, out_dir, videos: int = 0, 
             jobs.append((obj.to_dict(), t, trial_seed(seed, obj.name, t), len(jobs) < videos, steps_cap))
     policy_spec = policy if isinstance(policy, str | Path) else None
     results = []
-    with progress(len(jobs), "eval", quiet) as bar:
+    with progress_bar(quiet) as bar:
         task = bar.add_task("eval", total=len(jobs))
         if workers <= 1 or policy_spec is None:
             from spartn.sim.scene import GraspScene

@@ -18,6 +18,7 @@ import torch
 from spartn.nerf.field import DENSITY_UNIT, Field, FieldConfig, resolve_device
 from spartn.nerf.rays import EXTENT, camera_rays, inner_box, uncontract
 from spartn.nerf.volrend import distortion_loss
+from spartn.progress import progress_bar
 
 HASH_VERSION = "nerf-1"
 
@@ -174,7 +175,9 @@ def fit(images, T_nerf_cam, K, mask=None, config: FieldConfig | None = None, dev
     opt = _optimizer(field, config, 1.0)
     mse_hist: list[torch.Tensor] = []
     steps_done = 0
-    bar = _progress(config.steps, progress_desc, quiet)
+    bar = progress_bar(quiet, "psnr", transient=True)
+    task = bar.add_task(progress_desc, total=config.steps, psnr="")
+    bar.start()
     for step in range(config.steps):
         res = _resolution_at(config, step)
         if res != field.resolution:
@@ -209,13 +212,12 @@ def fit(images, T_nerf_cam, K, mask=None, config: FieldConfig | None = None, dev
         steps_done = step + 1
         if step >= config.occupancy_warmup and step % config.occupancy_every == 0:
             field.update_occupancy(visible)
-        if bar is not None:
-            psnr = _psnr_of(mse_hist[-25:]) if step % 25 == 0 else None
-            bar.update(1, psnr)
+        if step % 25 == 0:
+            bar.update(task, psnr=f"{_psnr_of(mse_hist[-25:]):.1f} dB")
+        bar.advance(task)
         if config.max_seconds is not None and time.perf_counter() - start > config.max_seconds:
             break
-    if bar is not None:
-        bar.close()
+    bar.stop()
     field.quantise_()
     field.eval()
     field.info = {
@@ -227,32 +229,3 @@ def fit(images, T_nerf_cam, K, mask=None, config: FieldConfig | None = None, dev
         "threads": torch.get_num_threads(),
     }
     return field
-
-
-class _Bar:
-    """A rich progress bar with the two calls the trainer needs (``update``, ``close``)."""
-
-    def __init__(self, total: int, desc: str):
-        from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
-
-        self.progress = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.fields[psnr]}"),
-                                 TimeRemainingColumn(), transient=True)
-        self.task = self.progress.add_task(desc, total=total, psnr="")
-        self.progress.start()
-
-    def update(self, n: int = 1, psnr: float | None = None) -> None:
-        extra = {} if psnr is None else {"psnr": f"{psnr:.1f} dB"}
-        self.progress.update(self.task, advance=n, **extra)
-
-    def close(self) -> None:
-        self.progress.stop()
-
-
-def _progress(total: int, desc: str, quiet: bool) -> _Bar | None:
-    import sys
-
-    if quiet or not sys.stderr.isatty():
-        return None
-    return _Bar(total, desc)
-
-

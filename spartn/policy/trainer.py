@@ -14,7 +14,6 @@ import dataclasses
 import json
 import math
 import os
-import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -27,6 +26,7 @@ from spartn.data import Demo
 from spartn.policy.data import MixedSampler, SampleSet, TrainingData, load_extra_demos, load_training_data
 from spartn.policy.losses import POSE_LOSSES, bc_loss
 from spartn.policy.model import ENCODERS, BCPolicy, PolicyConfig
+from spartn.progress import progress_bar
 
 CHECKPOINT_NAME = "checkpoint.pt"
 CHECKPOINT_FORMAT = "spartn-policy/1"
@@ -164,14 +164,6 @@ def _set_encoder_frozen(model: BCPolicy, frozen: bool) -> None:
     model.encoder.train(not frozen)
 
 
-def _progress(quiet: bool):
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-    disable = quiet or not sys.stderr.isatty()
-    return Progress(TextColumn("train"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[status]}"),
-                    TimeRemainingColumn(), disable=disable, transient=False)
-
-
 def plot_loss_curve(log: Sequence[dict], path: Path) -> Path:
     """Training loss (and validation loss where logged) against step, as a PNG (matplotlib Agg)."""
     import matplotlib
@@ -284,7 +276,7 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
         model.train()
         t_start = time.perf_counter()
         run = {"loss": 0.0, "pose": 0.0, "gripper": 0.0, "aug_fraction": 0.0, "n": 0}
-        with _progress(cfg.quiet) as bar:
+        with progress_bar(cfg.quiet, "status") as bar:
             task = bar.add_task("train", total=cfg.steps, completed=step, status="")
             while step < cfg.steps:
                 _set_encoder_frozen(model, step < cfg.freeze_steps)

@@ -11,7 +11,6 @@ action at the visited (noisy) state, and the expert re-plans from wherever the n
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -20,6 +19,7 @@ import numpy as np
 
 from spartn.data import DatasetMeta, DatasetWriter, Demo
 from spartn.geometry import decode_action, sample_noise
+from spartn.progress import progress_bar
 from spartn.sim.objects import ObjectSpec, resolve_objects
 
 DART_STEPS = (5, 13)  # inclusive step window
@@ -128,16 +128,6 @@ def _episodes(jobs: list[tuple], config_dict: dict, workers: int) -> Iterator[De
         yield from pool.map(_worker_episode, jobs, chunksize=1)
 
 
-def progress(total: int, description: str, quiet: bool):
-    """A rich progress bar, disabled when ``quiet`` or when stderr is not a terminal."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-    return Progress(
-        TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-        disable=quiet or not sys.stderr.isatty(),
-    )
-
-
 def collect(objects, episodes: int, seed: int, out, dart: bool = False, workers: int = 1, image_size: int = 96,
             depth: bool = False, quiet: bool = False, config=None) -> Path:
     """Collect ``episodes`` expert demonstrations into a DESIGN §3 file at ``out`` (atomic write).
@@ -176,7 +166,7 @@ def collect(objects, episodes: int, seed: int, out, dart: bool = False, workers:
     chosen = episode_objects(objs, episodes, seed)
     jobs = [(i, chosen[i].to_dict(), int(seed), bool(dart), bool(depth)) for i in range(episodes)]
     successes = 0
-    with DatasetWriter(out, meta) as writer, progress(episodes, "collect", quiet) as bar:
+    with DatasetWriter(out, meta) as writer, progress_bar(quiet) as bar:
         task = bar.add_task("collect", total=episodes)
         for demo in _episodes(jobs, cfg.to_dict(), workers):
             writer.write_demo(demo)
