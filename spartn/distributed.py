@@ -41,6 +41,7 @@ def map_jobs(
     num_gpus_per_task: float | None = None,
     desc: str = "jobs",
     quiet: bool = False,
+    fresh_process: bool = False,
 ) -> list[Any]:
     """Apply ``fn`` to every job, serially, on a process pool, or as Ray tasks; results in job order.
 
@@ -51,6 +52,9 @@ def map_jobs(
         ray_address: None (no Ray), ``"local"`` or a cluster address for ``ray.init``.
         num_gpus_per_task: Ray GPU request per task; None → :func:`default_num_gpus`.
         desc: progress-bar label; quiet: no progress bar (also off when stderr is not a TTY).
+        fresh_process: give every job its own pool process (``max_tasks_per_child=1``), so memory a job
+            leaks dies with it. Simulator jobs need it: pybullet never frees explicit-vertex meshes on
+            ``resetSimulation`` (~10 MB per benchmark episode), and a paper-lite eval worker reached 12 GB.
     Returns:
         ``[fn(job) for job in jobs]``. The first exception raised by a job is re-raised here.
     """
@@ -69,7 +73,8 @@ def map_jobs(
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         results: list[Any] = [None] * len(jobs)
-        with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=mp.get_context("spawn")) as pool:
+        with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=mp.get_context("spawn"),
+                                 max_tasks_per_child=1 if fresh_process else None) as pool:
             futures = {pool.submit(fn, job): i for i, job in enumerate(jobs)}
             for fut in as_completed(futures):
                 results[futures[fut]] = fut.result()

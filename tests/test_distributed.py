@@ -108,3 +108,16 @@ def test_fit_many_pool_and_ray_identical_and_cached(tmp_path, ray_cluster):
     # A different config is a different input: the cache misses.
     other = fit_many(data, [0], tmp_path / "pool", dataclasses.replace(cfg, seed=5), quiet=True)
     assert other["demo_0"].stat().st_mtime_ns != mtimes["demo_0"]
+
+
+def _pid(_job) -> int:
+    import os
+
+    return os.getpid()
+
+
+def test_fresh_process_gives_every_job_its_own_process():
+    from spartn.distributed import map_jobs
+
+    assert len(set(map_jobs(_pid, range(4), workers=2, quiet=True, fresh_process=True))) == 4
+    assert len(set(map_jobs(_pid, range(4), workers=2, quiet=True))) <= 2

@@ -308,7 +308,8 @@ def run_experiment(
             dg = config.get("dagger", {})
             _log(quiet, f"train: DAgger for {len(dagger_jobs)} seed(s), {dg.get('rounds')} rounds × "
                         f"{dg.get('episodes_per_round')} episodes")
-        map_jobs(_dagger_job, dagger_jobs, workers=workers, ray_address=ray_address, desc="dagger", quiet=quiet)
+        map_jobs(_dagger_job, dagger_jobs, workers=workers, ray_address=ray_address, desc="dagger", quiet=quiet,
+                 fresh_process=True)
         return {"policies_trained": len(jobs) + len(dagger_jobs), "cached": not jobs and not dagger_jobs}
 
     def _dagger_job_for(m: Method, seed: int) -> dict | None:
@@ -366,7 +367,8 @@ def run_experiment(
                     if cache.done("eval", unit, key) is None:
                         jobs.append({**job, "_unit": str(unit), "_key": key})
         _log(quiet, f"eval: {len(jobs)} policy × set evaluations, {ev['trials']} trials per object")
-        results = map_jobs(_eval_job, jobs, workers=workers, ray_address=ray_address, desc="eval", quiet=quiet)
+        results = map_jobs(_eval_job, jobs, workers=workers, ray_address=ray_address, desc="eval", quiet=quiet,
+                           fresh_process=True)  # pybullet leaks ~10 MB per episode
         return {"episodes": sum(len(r["trials"]) for r in results), "cached": not jobs}
 
     timed("eval", eval_stage)
