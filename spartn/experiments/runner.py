@@ -162,10 +162,18 @@ def run_experiment(
     seeds = list(exp["seeds"])
     timings: dict[str, dict] = {}
 
+    timings_path = out / "timings.json"
+    old_timings = json.loads(timings_path.read_text()) if timings_path.exists() else {}
+
     def timed(stage, fn):
         t0 = time.perf_counter()
         info = fn()
-        timings[stage] = {"seconds": round(time.perf_counter() - t0, 1), **(info or {})}
+        if (info or {}).get("cached") and stage in old_timings:
+            timings[stage] = old_timings[stage]  # a resumed run keeps the first run's time for a skipped stage
+        else:
+            timings[stage] = {"seconds": round(time.perf_counter() - t0, 1), **(info or {})}
+        # Written after every stage, so a run killed later still has the times of the stages it finished.
+        timings_path.write_text(json.dumps({**old_timings, **timings}, indent=2))
         return info
 
     # ---- collect -------------------------------------------------------------------------------------------
@@ -376,15 +384,8 @@ def run_experiment(
     # ---- report -------------------------------------------------------------------------------------------
     from spartn.experiments.report import write_report
 
-    prev = out / "timings.json"
-    if prev.exists():  # a resumed run keeps the first run's times for stages it skipped
-        old = json.loads(prev.read_text())
-        for k, v in timings.items():
-            if v.get("cached") and k in old:
-                timings[k] = old[k]
-    prev.write_text(json.dumps(timings, indent=2))
     t0 = time.perf_counter()
     results = write_report(out, config, methods, seeds, timings)
     timings["report"] = {"seconds": round(time.perf_counter() - t0, 1)}
-    prev.write_text(json.dumps(timings, indent=2))
+    timings_path.write_text(json.dumps(timings, indent=2))
     return results

@@ -60,11 +60,15 @@ def test_quick_pipeline_end_to_end_and_resume(tmp_path):
         return real_train(cfg)
 
     spartn.policy.train = train_until_ha
+    (out / "timings.json").unlink()
     try:
         with pytest.raises(KeyboardInterrupt):
             run_experiment("quick", out, overrides=changed, quiet=True)
     finally:
         spartn.policy.train = real_train
+    # Stage times are written as each stage ends, so the killed run kept those of the stages it finished.
+    kept = json.loads((out / "timings.json").read_text())
+    assert {"collect", "nerf", "augment"} <= set(kept) and "train" not in kept
     after_kill = marker.stat().st_mtime_ns
     assert after_kill != before  # retrained for the new step count, and marked before the kill
     run_experiment("quick", out, overrides=changed, quiet=True)
