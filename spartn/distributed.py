@@ -98,20 +98,18 @@ def _map_ray(fn, jobs, workers, ray_address, num_gpus_per_task, desc, quiet) -> 
     gpus = default_num_gpus(workers) if num_gpus_per_task is None else float(num_gpus_per_task)
     remote = ray.remote(num_cpus=1, num_gpus=gpus)(fn)
     try:
-        bar = progress_bar(quiet or not jobs, transient=True)
-        task = bar.add_task(desc, total=len(jobs))
-        bar.start()
-        refs = [remote.remote(job) for job in jobs]
-        index = {ref: i for i, ref in enumerate(refs)}
-        results: list[Any] = [None] * len(jobs)
-        pending = list(refs)
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1)
-            for ref in done:
-                results[index[ref]] = ray.get(ref)
-                bar.advance(task)
-        return results
+        with progress_bar(quiet or not jobs, transient=True) as bar:
+            task = bar.add_task(desc, total=len(jobs))
+            refs = [remote.remote(job) for job in jobs]
+            index = {ref: i for i, ref in enumerate(refs)}
+            results: list[Any] = [None] * len(jobs)
+            pending = list(refs)
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1)
+                for ref in done:
+                    results[index[ref]] = ray.get(ref)
+                    bar.advance(task)
+            return results
     finally:
-        bar.stop()
         if started:
             ray.shutdown()
