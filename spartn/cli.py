@@ -384,6 +384,9 @@ def augment(
     poses: Annotated[str, typer.Option(help="Camera poses for the NeRF: calibration | colmap.")] = "calibration",
     fallback: Annotated[str | None, typer.Option(help="With --poses colmap: 'calibration' on COLMAP failure.")] = None,
     seed: Annotated[int, typer.Option(help="Seed of NoiseDist.")] = 0,
+    pivot: Annotated[str, typer.Option(
+        help="Frame ε acts in: ee (the recorded end-effector), cam (camera centre), hand (the benchmark's panda "
+             "hand, 10.5 cm behind the fingertips, the paper's), or x,y,z metres in the ee frame.")] = "ee",
     workers: Annotated[int, typer.Option(help="Local worker processes.")] = 1,
     ray: Annotated[str | None, typer.Option(help="'local' or a Ray address: one task per demo.")] = None,
     quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
@@ -402,7 +405,11 @@ def augment(
     if steps != "static":
         rng_steps = parse_range(steps)
         window = (min(rng_steps), max(rng_steps))
-    params = AugmentParams(synthesizer=synth, n_aug=n_aug, alpha=alpha, beta=beta, steps=window, seed=seed)
+    try:
+        params = AugmentParams(synthesizer=synth, n_aug=n_aug, alpha=alpha, beta=beta, steps=window, seed=seed,
+                               pivot=pivot)
+    except ValueError as e:
+        raise SpartnInputError(f"--pivot: {e}") from None
     kwargs = {"nerf_dir": nerfs, "poses": poses, "fallback": fallback}
     s = run_augment(data, out, params, demos=parse_range(demos), synth_kwargs=kwargs, workers=workers,
                     ray_address=ray, quiet=quiet)

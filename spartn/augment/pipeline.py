@@ -15,6 +15,14 @@ HA (rotation-only synthesizers) needs "3D rotations, but not translations, of th
 rotation of the *end-effector* would swing the offset camera through space (|t_ee_cam|·α ≈ 2 cm) and the
 homography would be wrong, so HA's ε is a rotation about the camera centre, ``ε = T_ee_cam R T_cam_ee``, with R's
 Euler angles ~ U(−α, α). Labels are computed from that ε exactly as for SPARTN.
+
+Pivot. Eq. 7's ε acts in the frame whose pose the demonstrations record. DESIGN §1 makes that the tool-centre
+point between the fingertips, but the paper's simulated benchmark (GA-DDPG) records the *panda hand* frame,
+10.5 cm behind the fingertips, so its rotations swing the fingertips by up to ~|0.105 m|·α and the corrective
+labels teach centimetre-scale position corrections. ``pivot`` picks the frame ε acts in, rigidly attached to
+the end-effector: ``"ee"`` (the recorded frame), ``"cam"`` (the camera centre) or ``[x, y, z]`` (a point in the
+ee frame, ee axes; the benchmark's panda hand is :data:`spartn.sim.scene.PANDA_HAND_IN_EE` = ``[0, 0, -0.105]``). Then
+``ε_ee = T_ee_pivot @ ε @ T_pivot_ee`` and everything downstream (pose, label, camera) uses ``ε_ee``.
 """
 
 from __future__ import annotations
@@ -50,11 +58,46 @@ class AugmentParams:
     #: Inclusive step window ``(first, last)``; None = every step before the gripper first closes.
     steps: tuple[int, int] | None = BENCHMARK_WINDOW
     seed: int = 0
+    #: Frame ε acts in (module docstring): "ee", "cam", "hand" or [x, y, z] metres in the ee frame.
+    pivot: str | tuple[float, float, float] = "ee"
+
+    def __post_init__(self):
+        self.pivot = resolve_pivot(self.pivot)
 
     def to_attrs(self) -> dict:
         d = asdict(self)
         d["steps"] = list(self.steps) if self.steps is not None else "static"
+        d["pivot"] = self.pivot if isinstance(self.pivot, str) else list(self.pivot)
         return d
+
+
+def resolve_pivot(pivot) -> str | tuple[float, float, float]:
+    """``"ee"`` / ``"cam"`` as they are; ``"hand"`` → the benchmark's panda hand; ``"x,y,z"`` or a 3-sequence →
+    a point in the ee frame (metres). Anything else raises ValueError naming the value."""
+    if isinstance(pivot, str):
+        if pivot in ("ee", "cam"):
+            return pivot
+        if pivot == "hand":
+            from spartn.sim.scene import PANDA_HAND_IN_EE
+
+            return PANDA_HAND_IN_EE
+        pivot = pivot.split(",")
+    try:
+        xyz = tuple(float(v) for v in pivot)
+    except (TypeError, ValueError):
+        xyz = ()
+    if len(xyz) != 3 or not np.all(np.isfinite(xyz)):
+        raise ValueError(f"pivot {pivot!r}: use ee, cam, hand or x,y,z (metres in the ee frame)")
+    return xyz
+
+
+def pivot_transform(pivot, T_ee_cam: np.ndarray) -> np.ndarray:
+    """``T_ee_pivot`` of an :class:`AugmentParams` pivot ("ee", "cam" or [x, y, z] in the ee frame)."""
+    if isinstance(pivot, str):
+        return np.eye(4) if pivot == "ee" else np.asarray(T_ee_cam, dtype=np.float64)
+    T = np.eye(4)
+    T[:3, 3] = pivot
+    return T
 
 
 def augmentation_steps(demo: Demo, steps: tuple[int, int] | None) -> np.ndarray:
@@ -91,11 +134,12 @@ def augment_demo(
     mask = np.asarray(gripper_mask, dtype=bool)[None, :, :, None]
     images, poses, actions, src, pert, qpos = [], [], [], [], [], []
     clipped = 0
+    # HA's homography is exact only for a pure rotation about the camera centre, whatever the pivot asked.
+    pivot, beta = ("cam", 0.0) if synth.rotation_only else (params.pivot, params.beta)
+    T_ee_pivot = pivot_transform(pivot, camera.T_ee_cam)
+    T_pivot_ee = invert(T_ee_pivot)
     for k in steps:
-        if synth.rotation_only:
-            eps = camera.T_ee_cam @ sample_noise(rng, params.n_aug, params.alpha, 0.0) @ invert(camera.T_ee_cam)
-        else:
-            eps = sample_noise(rng, params.n_aug, params.alpha, params.beta)
+        eps = T_ee_pivot @ sample_noise(rng, params.n_aug, params.alpha, beta) @ T_pivot_ee
         T_world_eetilde = perturb(demo.T_world_ee[k], eps)
         T_ee_eedes, gripper = decode_action(demo.actions[k], action_scale)
         label = encode_action(corrective_action(eps, T_ee_eedes), np.full(params.n_aug, gripper), action_scale)

@@ -258,6 +258,7 @@ def run_experiment(
                 beta=float(aug_cfg["beta"]),
                 steps=tuple(aug_cfg["window"]),
                 seed=int(aug_cfg["seed"]),
+                pivot=aug_cfg.get("pivot", "ee"),
             )
             s = augment(
                 demos_path,

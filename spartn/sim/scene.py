@@ -54,6 +54,10 @@ ROBOT_BASE = (-0.05, 0.0, 0.003)
 PANDA_ARM_JOINTS = tuple(range(7))
 PANDA_FINGER_JOINTS = (9, 10)
 PANDA_EE_LINK = 11  # panda_grasptarget: the tool-centre point between the fingertips (DESIGN §1)
+PANDA_HAND_LINK = 8
+#: The panda hand frame (GA-DDPG's end-effector, the paper's benchmark) in the EE frame: 10.5 cm behind the
+#: fingertips along the approach axis, same axes (pybullet_data's ``panda_grasptarget_hand`` joint).
+PANDA_HAND_IN_EE = (0.0, 0.0, -0.105)
 FINGER_OPEN = 0.04
 HOME_JOINTS = (0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785398)
 

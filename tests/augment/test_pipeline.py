@@ -47,9 +47,10 @@ def test_window_is_static_part_and_range(small_dataset):
     np.testing.assert_array_equal(augmentation_steps(demo, (2, 13)), [2, 3, 4])
 
 
-def test_labels_reach_the_expert_target(small_dataset):
+@pytest.mark.parametrize("pivot", ["ee", "hand", "cam"])
+def test_labels_reach_the_expert_target(small_dataset, pivot):
     """T_world_eetilde @ decode(ã) == T_world_ee[k] @ decode(a_k) for every unclipped sample; gripper copied."""
-    demo, meta, out, stats, params = _augment(small_dataset, ConstantSynth(), alpha=0.2, beta=0.003)
+    demo, meta, out, stats, params = _augment(small_dataset, ConstantSynth(), alpha=0.2, beta=0.003, pivot=pivot)
     assert len(out) == 5 * params.n_aug == stats["samples"]
     k = out.extras["source_step"]
     T_label, g_label = decode_action(out.actions, meta.action_scale)
@@ -65,8 +66,38 @@ def test_labels_reach_the_expert_target(small_dataset):
     np.testing.assert_allclose(
         out.T_world_ee, demo.T_world_ee[k] @ pose_from_vector(out.extras["perturbation"]), atol=1e-12
     )
-    assert np.all(np.abs(out.extras["perturbation"][:, :3]) <= 0.003)
-    assert np.all(np.abs(out.extras["perturbation"][:, 3:]) <= 0.2 + 1e-9)
+    angle = Rotation.from_euler("xyz", out.extras["perturbation"][:, 3:]).magnitude()
+    assert np.all(angle <= 0.2 * np.sqrt(3) + 1e-9)  # conjugation by the pivot keeps the rotation angle
+    if pivot != "cam":  # pivot frames with the ee's axes keep each Euler angle too
+        assert np.all(np.abs(out.extras["perturbation"][:, 3:]) <= 0.2 + 1e-9)
+    if pivot == "ee":
+        assert np.all(np.abs(out.extras["perturbation"][:, :3]) <= 0.003)
+
+
+def test_pivot_point_stays_put_and_the_fingertips_swing(small_dataset):
+    """ε about the panda hand (10.5 cm behind the fingertips): with β = 0 the hand origin does not move, the
+    tool-centre point swings by up to ~0.105·α, and ε's rotation is the drawn one."""
+    demo, meta, out, _, _ = _augment(small_dataset, ConstantSynth(), alpha=0.2, beta=0.0, pivot="hand")
+    k = out.extras["source_step"]
+    hand = np.array([0.0, 0.0, -0.105, 1.0])
+    np.testing.assert_allclose(out.T_world_ee @ hand, demo.T_world_ee[k] @ hand, atol=1e-12)
+    tcp_shift = np.linalg.norm(out.T_world_ee[:, :3, 3] - demo.T_world_ee[k][:, :3, 3], axis=1)
+    assert tcp_shift.max() > 0.015 and tcp_shift.max() <= 0.105 * 0.2 * np.sqrt(3) + 1e-9
+    # Same draws as pivot="ee" (same seed): only the centre of rotation differs.
+    *_, about_ee, _, _ = _augment(small_dataset, ConstantSynth(), alpha=0.2, beta=0.0, pivot="ee")
+    np.testing.assert_allclose(out.T_world_ee[:, :3, :3], about_ee.T_world_ee[:, :3, :3], atol=1e-12)
+
+
+def test_pivot_values():
+    from spartn.augment.pipeline import resolve_pivot
+
+    assert resolve_pivot("hand") == (0.0, 0.0, -0.105)
+    assert resolve_pivot("0,0.01,-0.1") == (0.0, 0.01, -0.1)
+    assert resolve_pivot([0, 0, 1]) == (0.0, 0.0, 1.0)
+    assert AugmentParams(pivot="cam").to_attrs()["pivot"] == "cam"
+    for bad in ("wrist", "1,2", [0, 0, float("nan")]):
+        with pytest.raises(ValueError, match="pivot"):
+            AugmentParams(pivot=bad)
 
 
 def test_gripper_is_spliced_back(small_dataset):
