@@ -82,6 +82,16 @@ class Cache:
         return info
 
 
+def _augment_key(aug_cfg: dict, synth: str) -> dict:
+    """The augment settings that decide ``synth``'s set, for cache keys. HA ignores the pivot (its ε always
+    turns about the camera centre), and the default pivot is left out, so changing the pivot redoes only the
+    sets it changes and runs made before the option existed keep their caches."""
+    key = dict(aug_cfg)
+    if synth == "homography" or key.get("pivot", "ee") == "ee":
+        key.pop("pivot", None)
+    return key
+
+
 def _log(quiet: bool, msg: str) -> None:
     if not quiet:
         from rich.console import Console
@@ -246,7 +256,8 @@ def run_experiment(
         info_all, ran = {}, 0
         for synth in synths:
             unit = out / "augment" / synth
-            key = {"collect": col, "nerf": config.get("nerf", {}), "augment": aug_cfg, "synth": synth}
+            key = {"collect": col, "nerf": config.get("nerf", {}), "augment": _augment_key(aug_cfg, synth),
+                   "synth": synth}
             if (info := cache.done("augment", unit, key)) is not None:
                 info_all[synth] = info
                 continue
@@ -306,7 +317,7 @@ def run_experiment(
                     "image_aug": m.image_aug,
                     "quiet": True,
                 }
-                key = {"job": job, "collect": col, "augment": aug_cfg if aug else None}
+                key = {"job": job, "collect": col, "augment": _augment_key(aug_cfg, m.synthesizer) if aug else None}
                 if cache.done("train", policy_dir(m, seed), key) is None:
                     jobs.append({**job, "threads": threads, "_unit": str(policy_dir(m, seed)), "_key": key})
         _log(quiet, f"train: {len(jobs)} BC policies ({tr['encoder']}, {tr['steps']} steps)")

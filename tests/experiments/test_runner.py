@@ -74,3 +74,15 @@ def test_quick_pipeline_end_to_end_and_resume(tmp_path):
     run_experiment("quick", out, overrides=changed, quiet=True)
     assert marker.stat().st_mtime_ns == after_kill
     assert (out / "policies" / "ha" / "seed_0" / "done.json").exists()
+
+
+def test_augment_cache_key_follows_the_pivot_only_where_it_matters():
+    from spartn.experiments.runner import _augment_key
+
+    base = {"n_aug": 4, "alpha": 0.2, "beta": 0.003, "window": [5, 13], "seed": 0}
+    hand = {**base, "pivot": "hand"}
+    # HA always turns about the camera centre: the pivot must not invalidate its set or its policies.
+    assert _augment_key(hand, "homography") == _augment_key(base, "homography") == base
+    assert _augment_key(hand, "oracle") != _augment_key(base, "oracle")
+    # The default pivot keys like a profile written before the option existed.
+    assert _augment_key({**base, "pivot": "ee"}, "nerf") == base
