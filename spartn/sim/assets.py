@@ -14,6 +14,7 @@ import numpy as np
 
 TEXTURE_SIZE = 512
 TEXTURE_VERSION = 2
+MESH_VERSION = 1
 
 
 def cache_dir() -> Path:
@@ -129,3 +130,36 @@ def box_mesh(half_extents, cells_top: int, cells_side: int = 2) -> tuple[list, l
             q10, q01, q11 = q00 + cells + 1, q00 + 1, q00 + cells + 2
             idx.extend(np.column_stack([q00, q10, q11, q00, q11, q01]).ravel().tolist())
     return verts, idx, uvs, normals
+
+
+def box_mesh_file(half_extents, cells_top: int, cells_side: int = 2) -> Path:
+    """:func:`box_mesh` as a Wavefront OBJ in the cache directory (written atomically on first use).
+
+    Why a file: PyBullet never frees a visual shape made from in-memory ``vertices=`` when the simulation is
+    reset (4.5 MB per table + floor rebuild, so an evaluation worker grew by ~10 MB per episode), but it
+    shares and frees meshes loaded by ``fileName=``. Both render the same image bytes
+    (tests/sim/test_scene.py).
+    """
+    import hashlib
+
+    import trimesh
+
+    key = hashlib.sha256(repr((MESH_VERSION, [float(h) for h in half_extents], cells_top, cells_side)).encode())
+    path = cache_dir() / f"box_{key.hexdigest()[:16]}.obj"
+    if not path.exists():
+        verts, idx, uvs, normals = box_mesh(half_extents, cells_top, cells_side)
+        mesh = trimesh.Trimesh(np.asarray(verts), np.asarray(idx).reshape(-1, 3), vertex_normals=np.asarray(normals),
+                               visual=trimesh.visual.TextureVisuals(uv=np.asarray(uvs)), process=False)
+        text, files = trimesh.exchange.obj.export_obj(mesh, include_normals=True, include_texture=True,
+                                                      return_texture=True, write_texture=False, digits=12,
+                                                      mtl_name=f"{path.stem}.mtl")
+        for name, data in files.items():  # the material file the OBJ names (PyBullet reads it)
+            _write_atomic(path.with_name(name), data)
+        _write_atomic(path, text.encode())
+    return path
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)

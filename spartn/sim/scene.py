@@ -194,12 +194,11 @@ class GraspScene:
 
     @staticmethod
     def _box_visual(c: int, half, cells: int) -> int:
-        """A finely split box visual (see :func:`spartn.sim.assets.box_mesh` for why not ``GEOM_BOX``)."""
-        from spartn.sim.assets import box_mesh
+        """A finely split box visual (see :func:`spartn.sim.assets.box_mesh` for why not ``GEOM_BOX``), loaded
+        from its cached OBJ file (see :func:`spartn.sim.assets.box_mesh_file` for why not from memory)."""
+        from spartn.sim.assets import box_mesh_file
 
-        verts, idx, uvs, normals = box_mesh(half, cells)
-        return pb.createVisualShape(pb.GEOM_MESH, vertices=verts, indices=idx, uvs=uvs, normals=normals,
-                                    physicsClientId=c)
+        return pb.createVisualShape(pb.GEOM_MESH, fileName=str(box_mesh_file(half, cells)), physicsClientId=c)
 
     def _load_object(self, c: int, obj: ObjectSpec, pos, quat) -> int:
         """The object as one convex-hull body centred on its hull centroid (the expert plans on the same hull)."""

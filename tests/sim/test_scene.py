@@ -189,3 +189,38 @@ def test_supersample_default_and_legacy_configs():
     assert SceneConfig.from_dict(legacy).supersample == 1  # rendered before supersampling existed
     assert SceneConfig.from_dict({**legacy, "supersample": 3}).supersample == 3
 
+
+
+def test_box_meshes_from_file_render_the_in_memory_bytes(duck, monkeypatch):
+    """The table and floor load from cached OBJ files (PyBullet frees those on reset); the frame and the
+    oracle render are the bytes the in-memory mesh gave."""
+    import pybullet as pb
+
+    from spartn.sim.assets import box_mesh
+
+    def in_memory(c, half, cells):
+        verts, idx, uvs, normals = box_mesh(half, cells)
+        return pb.createVisualShape(pb.GEOM_MESH, vertices=verts, indices=idx, uvs=uvs, normals=normals,
+                                    physicsClientId=c)
+
+    with GraspScene(SceneConfig()) as s:
+        s.reset(duck, 5)
+        frame, oracle = s.observe()[0], s.render_wrist(s.ee_pose() @ s.T_ee_cam)[0]
+    monkeypatch.setattr(GraspScene, "_box_visual", staticmethod(in_memory))
+    with GraspScene(SceneConfig()) as s:
+        s.reset(duck, 5)
+        np.testing.assert_array_equal(s.observe()[0], frame)
+        np.testing.assert_array_equal(s.render_wrist(s.ee_pose() @ s.T_ee_cam)[0], oracle)
+
+
+def test_resets_do_not_leak_memory(scene, duck):
+    """Before the OBJ files, every reset kept ~10 MB of PyBullet meshes (an evaluation worker reached 12 GB)."""
+    psutil = pytest.importorskip("psutil")
+    proc = psutil.Process()
+    for i in range(3):  # warm-up: caches, allocator pools
+        scene.reset(duck, i)
+    before = proc.memory_info().rss
+    for i in range(15):
+        scene.reset(duck, i)
+    grown_mb = (proc.memory_info().rss - before) / 2**20
+    assert grown_mb < 30, f"15 resets grew RSS by {grown_mb:.0f} MB"
