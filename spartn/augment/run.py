@@ -6,6 +6,7 @@ pool or Ray through :func:`spartn.distributed.map_jobs`; finished shards are ski
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 from dataclasses import dataclass
@@ -88,6 +89,9 @@ def augment(
     from spartn.distributed import map_jobs
 
     params = params or AugmentParams()
+    if make_synthesizer(params.synthesizer, **(synth_kwargs or {})).rotation_only:
+        # What HA really draws (pipeline docstring), so the file's attrs say so: camera-centre rotations.
+        params = dataclasses.replace(params, pivot="cam", beta=0.0)
     dataset, out = Path(dataset), Path(out)
     if out.resolve() == dataset.resolve():
         raise ValueError(f"{out}: the augmented set must not overwrite its source dataset")
