@@ -425,7 +425,9 @@ def show_aug(
     demo: Annotated[int, typer.Option(help="Demo index.")] = 0,
     out: Annotated[Path, typer.Option(help="PNG to write.")] = Path("aug_grid.png"),
     samples: Annotated[int, typer.Option(help="Augmented samples per row.")] = 4,
-    oracle: Annotated[bool, typer.Option(help="Add the simulator's render at the same poses (sim demos).")] = True,
+    oracle: Annotated[bool | None, typer.Option(
+        "--oracle/--no-oracle",
+        help="Add the simulator's render at the same poses (default: when the demo records a sim scene).")] = None,
 ):
     """Grid of original view, perturbed renders (with the corrective translation arrow) and oracle renders."""
     from spartn.augment.figures import show_augmented

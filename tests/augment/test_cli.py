@@ -57,7 +57,9 @@ def test_show_aug_draws_the_grid(tmp_path, small_dataset):
     assert runner.invoke(app, ["augment", str(path), "--synth", "homography", "--n-aug", "2", "--steps", "static",
                                "--out", str(out), "--quiet"]).exit_code == 0
     png = tmp_path / "grid.png"
-    result = runner.invoke(app, ["show-aug", str(out), "--source", str(path), "--demo", "1", "--out", str(png)])
+    # The synthetic demos carry a stand-in scene record, not a real one: no oracle column.
+    result = runner.invoke(app, ["show-aug", str(out), "--source", str(path), "--demo", "1", "--out", str(png),
+                                 "--no-oracle"])
     assert result.exit_code == 0, result.output
     img = iio.imread(png)
     assert img.ndim == 3 and img.shape[0] > 100 and img.std() > 5  # a drawn figure, not a blank canvas
