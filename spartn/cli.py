@@ -383,6 +383,8 @@ def augment(
     nerfs: Annotated[Path | None, typer.Option(help="Fitted fields (fit-nerf --out); fit if missing.")] = None,
     poses: Annotated[str, typer.Option(help="Camera poses for the NeRF: calibration | colmap.")] = "calibration",
     fallback: Annotated[str | None, typer.Option(help="With --poses colmap: 'calibration' on COLMAP failure.")] = None,
+    renderer: Annotated[str, typer.Option(
+        help="NeRF renderer: splat (baked points, holes ray-marched; fast) or volume (every pixel).")] = "splat",
     seed: Annotated[int, typer.Option(help="Seed of NoiseDist.")] = 0,
     pivot: Annotated[str, typer.Option(
         help="Frame ε acts in: ee (the recorded end-effector), cam (camera centre), hand (the benchmark's panda "
@@ -399,6 +401,8 @@ def augment(
         raise SpartnInputError(f"--synth {synth!r}: choose nerf, homography or oracle")
     if poses not in ("calibration", "colmap"):
         raise SpartnInputError(f"--poses {poses!r}: choose calibration or colmap")
+    if renderer not in ("splat", "volume"):
+        raise SpartnInputError(f"--renderer {renderer!r}: choose splat or volume")
     if n_aug < 1 or alpha < 0 or beta < 0:
         raise SpartnInputError("--n-aug must be ≥ 1 and --alpha/--beta ≥ 0")
     window = None
@@ -410,7 +414,7 @@ def augment(
                                pivot=pivot)
     except ValueError as e:
         raise SpartnInputError(f"--pivot: {e}") from None
-    kwargs = {"nerf_dir": nerfs, "poses": poses, "fallback": fallback}
+    kwargs = {"nerf_dir": nerfs, "poses": poses, "fallback": fallback, "renderer": renderer}
     s = run_augment(data, out, params, demos=parse_range(demos), synth_kwargs=kwargs, workers=workers,
                     ray_address=ray, quiet=quiet)
     fps = f"{s['frames_per_second']:.0f}" if s["frames_per_second"] else "n/a"

@@ -124,11 +124,19 @@ class NerfState:
     #: World → field frame (Eq. 3) and COLMAP scale β (Eq. 4); identity and 1 with calibration poses.
     T_nerf_world: np.ndarray = field(default_factory=lambda: np.eye(4))
     beta: float = 1.0
+    #: The field baked into points (``renderer="splat"``), or None for volume rendering.
+    baked: Any = None
 
 
 @dataclass
 class NerfSynthesizer:
-    """SPARTN: one radiance field per demo (cached in ``nerf_dir`` when given, fitted otherwise)."""
+    """SPARTN: one radiance field per demo (cached in ``nerf_dir`` when given, fitted otherwise).
+
+    ``renderer="splat"`` (default) bakes the field into RGB-D points from its training views once per demo
+    and splats them, volume-rendering only the pixels no point covers (:mod:`spartn.nerf.splat`; ~10× faster
+    at SPARTN's perturbations, within a few tenths of a dB of volume rendering); ``"volume"`` ray-marches
+    every pixel.
+    """
 
     name: str = "nerf"
     rotation_only: bool = False
@@ -137,10 +145,13 @@ class NerfSynthesizer:
     device: str | None = None
     poses: str = "calibration"
     fallback: str | None = None
+    renderer: str = "splat"
 
     def fit(self, demo: Demo, camera: CameraInfo, gripper_mask: np.ndarray) -> NerfState:
         from spartn import nerf
 
+        if self.renderer not in ("splat", "volume"):
+            raise ValueError(f"renderer {self.renderer!r}: expected 'splat' or 'volume'")
         T_nerf_world, beta, train_poses = np.eye(4), 1.0, None
         if self.poses == "colmap":
             from spartn.poses import camera_poses
@@ -154,12 +165,23 @@ class NerfSynthesizer:
             fld = nerf.Field.load(cached, device=self.device)
         else:
             fld = nerf.fit_demo(demo, camera, gripper_mask, config=self.config, poses=train_poses)
-        return NerfState(fld, camera.K, camera.height, camera.width, T_nerf_world, beta)
+        baked = None
+        if self.renderer == "splat":
+            from spartn.nerf.splat import bake
+
+            steps = fld.info.get("train_steps") or demo.static_window().tolist()
+            src = (train_poses if train_poses is not None else demo.T_world_cam(camera))[steps]
+            baked = bake(fld, src, camera.K, camera.height, camera.width, gripper_mask)
+        return NerfState(fld, camera.K, camera.height, camera.width, T_nerf_world, beta, baked)
 
     def render(self, state: NerfState, T_world_cam: np.ndarray) -> np.ndarray:
         from spartn import nerf
 
         T_nerf_cam = world_to_nerf_camera(np.asarray(T_world_cam).reshape(-1, 4, 4), state.T_nerf_world, state.beta)
+        if state.baked is not None:
+            from spartn.nerf.splat import render_splat
+
+            return render_splat(state.field, state.baked, T_nerf_cam, state.K, state.height, state.width)[0]
         rgb, _ = nerf.render(state.field, T_nerf_cam, state.K, state.height, state.width)
         return rgb
 

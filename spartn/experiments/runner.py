@@ -89,6 +89,8 @@ def _augment_key(aug_cfg: dict, synth: str) -> dict:
     key = dict(aug_cfg)
     if synth == "homography" or key.get("pivot", "ee") == "ee":
         key.pop("pivot", None)
+    if synth != "nerf":
+        key.pop("renderer", None)  # only the NeRF synthesizer has a renderer to choose
     return key
 
 
@@ -275,7 +277,7 @@ def run_experiment(
                 demos_path,
                 unit / f"aug_{synth}.hdf5",
                 params,
-                synth_kwargs={"nerf_dir": nerf_dir},
+                synth_kwargs={"nerf_dir": nerf_dir, "renderer": aug_cfg.get("renderer", "volume")},
                 workers=workers,
                 ray_address=ray_address,
                 quiet=quiet,

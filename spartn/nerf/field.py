@@ -263,7 +263,7 @@ class Field(torch.nn.Module):
         return rgb, depth + trans * cfg.far, 1.0 - trans
 
     @torch.inference_mode()
-    def render_rays_packed(self, rays: RayBundle):
+    def render_rays_packed(self, rays: RayBundle, depth: str = "mean"):
         """Inference-only rendering over packed lists of occupied samples (nerfacc-style).
 
         All ``S = n_inner + n_outer`` samples of the R rays are placed at once; only the P samples whose
@@ -278,9 +278,13 @@ class Field(torch.nn.Module):
 
         Args:
             rays: R rays.
+            depth: "mean" (expected depth, the background counting as ``far``) or "median" (the sample
+                depth where the accumulated weight reaches half the ray's opacity; :mod:`spartn.nerf.splat`).
         Returns:
             rgb (R, 3) in [0, 1] over the background, depth (R,) metres, opacity (R,).
         """
+        if depth not in ("mean", "median"):
+            raise ValueError(f"depth {depth!r}: expected 'mean' or 'median'")
         cfg = self.config
         t = sample_depths(rays.origins, rays.dirs, cfg.near, cfg.far, cfg.n_inner, cfg.n_outer)  # (R, S+1)
         n_rays, n_s = t.shape[0], t.shape[1] - 1
@@ -315,10 +319,15 @@ class Field(torch.nn.Module):
                 c = torch.sigmoid((f.reshape(-1, 3, 4) * basis[:, None, :]).sum(-1))
             rgb.index_add_(0, rows, c.mul_(w_flat.index_select(0, keep)[:, None]))
         t_mid = (t[:, 1:] + t[:, :-1]).mul_(0.5)
-        depth = (w * t_mid).sum(-1)
-        trans = 1.0 - w.sum(-1)
+        opacity = w.sum(-1)
+        trans = 1.0 - opacity
         rgb.addcmul_(trans[:, None], torch.sigmoid(self.background.detach()))
-        return rgb, depth.addcmul_(trans, torch.full_like(trans, cfg.far)), 1.0 - trans
+        if depth == "median":
+            cw = w.cumsum(-1)
+            first = (cw < 0.5 * opacity[:, None]).sum(-1).clamp_(max=n_s - 1)
+            return rgb, t_mid.gather(1, first[:, None])[:, 0], opacity
+        z = (w * t_mid).sum(-1)
+        return rgb, z.addcmul_(trans, torch.full_like(trans, cfg.far)), opacity
 
     @staticmethod
     def _grid(grid: torch.Tensor, g: torch.Tensor) -> torch.Tensor:

@@ -86,3 +86,6 @@ def test_augment_cache_key_follows_the_pivot_only_where_it_matters():
     assert _augment_key(hand, "oracle") != _augment_key(base, "oracle")
     # The default pivot keys like a profile written before the option existed.
     assert _augment_key({**base, "pivot": "ee"}, "nerf") == base
+    # The renderer decides only the NeRF set.
+    splat = {**base, "renderer": "splat"}
+    assert _augment_key(splat, "oracle") == base and _augment_key(splat, "nerf") == splat

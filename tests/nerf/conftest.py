@@ -34,3 +34,17 @@ def tiny_scene():
     views = scene.demo_views(10)
     yield views, scene
     scene.close()
+
+
+@pytest.fixture(scope="session")
+def fitted_field(tiny_scene):
+    """The tiny scene's field at :func:`tiny_config` (shared by the renderer tests)."""
+    from spartn.nerf import fit
+
+    views, _ = tiny_scene
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        return fit(views.images, views.T_world_cam, views.K, views.mask, tiny_config(), quiet=True)
+    finally:
+        torch.set_num_threads(before)

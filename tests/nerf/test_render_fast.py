@@ -6,14 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from spartn.nerf import Field, fit, render
-from tests.nerf.conftest import tiny_config
-
-
-@pytest.fixture(scope="module")
-def fitted_field(tiny_scene):
-    views, _ = tiny_scene
-    return fit(views.images, views.T_world_cam, views.K, views.mask, tiny_config(), quiet=True)
+from spartn.nerf import Field, render
 
 
 def _perturbed(T: np.ndarray, seed: int = 0) -> np.ndarray:
