@@ -62,8 +62,12 @@ def _oracle_far(demo) -> float:
 
 
 def audit_field(field: Field, demo, camera, gripper_mask, alpha: float = 0.2, beta: float = 0.003,
-                per_step: int = 2, seed: int = 0, oracle=None) -> dict:
-    """PSNR/SSIM of one field on its held-out frames and at SPARTN perturbations (oracle permitting)."""
+                per_step: int = 2, seed: int = 0, oracle=None, baked=None) -> dict:
+    """PSNR/SSIM of one field on its held-out frames and at SPARTN perturbations (oracle permitting).
+
+    With ``baked`` (:func:`spartn.nerf.splat.bake`), the perturbed views are also rendered by the point
+    renderer the augmentation uses (``psnr_perturbed_splat``, ``ssim_perturbed_splat``, ``splat_hole_fraction``).
+    """
     H, W = camera.height, camera.width
     out: dict = {"demo": demo.name}
     held = field.info.get("heldout_steps", [])
@@ -86,6 +90,13 @@ def audit_field(field: Field, demo, camera, gripper_mask, alpha: float = 0.2, be
         far_px = np.asarray(gripper_mask, bool)[None] | clipped
         out["psnr_perturbed_near"] = psnr(r, o, far_px)
         out["far_pixel_fraction"] = float(np.mean(clipped))
+        if baked is not None:
+            from spartn.nerf.splat import render_splat
+
+            s, holes = render_splat(field, baked, T, camera.K, H, W)
+            out["psnr_perturbed_splat"] = psnr(s, o, gripper_mask)
+            out["ssim_perturbed_splat"] = ssim(s, o, gripper_mask)
+            out["splat_hole_fraction"] = float(holes[:, ~np.asarray(gripper_mask, bool)].mean())
     return out
 
 
@@ -166,7 +177,9 @@ def bench_nerf(n_demos: int = 10, data=None, config: FieldConfig | None = None, 
 
             data = collect("train", episodes=n_demos, seed=seed, out=work / "demos.hdf5", quiet=True)
         names = demo_names(data)[:n_demos]
-        fit_seconds, steps_done, rows, fps = [], [], [], []
+        from spartn.nerf.splat import bake, render_splat
+
+        fit_seconds, steps_done, rows, fps, fps_splat, bake_seconds = [], [], [], [], [], []
         for name in names:
             demos_, meta = load_demos(data, [name], check=False)
             demo, cam = demos_[0], meta.camera
@@ -175,9 +188,12 @@ def bench_nerf(n_demos: int = 10, data=None, config: FieldConfig | None = None, 
             fit_seconds.append(time.perf_counter() - t0)
             steps_done.append(field.info["steps"])
             field.save(field_path(work, name))
+            baked = bake(field, demo.T_world_cam(cam)[field.info["train_steps"]], cam.K, cam.height, cam.width,
+                         meta.gripper_mask)
+            bake_seconds.append(baked.seconds)
             oracle, close = oracle_renderer(demo, cam)
             try:
-                rows.append(audit_field(field, demo, cam, meta.gripper_mask, seed=seed, oracle=oracle))
+                rows.append(audit_field(field, demo, cam, meta.gripper_mask, seed=seed, oracle=oracle, baked=baked))
             finally:
                 close()
             if not quiet:
@@ -190,6 +206,10 @@ def bench_nerf(n_demos: int = 10, data=None, config: FieldConfig | None = None, 
             t0 = time.perf_counter()
             render(field, T, cam.K, cam.height, cam.width)
             fps.append(len(T) / (time.perf_counter() - t0))
+            render_splat(field, baked, T[:2], cam.K, cam.height, cam.width)  # warm-up
+            t0 = time.perf_counter()
+            render_splat(field, baked, T, cam.K, cam.height, cam.width)
+            fps_splat.append(len(T) / (time.perf_counter() - t0))
         dev = str(field.device)
         return {
             "demos": len(names),
@@ -202,8 +222,14 @@ def bench_nerf(n_demos: int = 10, data=None, config: FieldConfig | None = None, 
             "ssim_perturbed_mean": _mean(rows, "ssim_perturbed"),
             "psnr_perturbed_near_mean": _mean(rows, "psnr_perturbed_near"),
             "far_pixel_fraction_mean": _mean(rows, "far_pixel_fraction"),
+            "psnr_perturbed_splat_mean": _mean(rows, "psnr_perturbed_splat"),
+            "ssim_perturbed_splat_mean": _mean(rows, "ssim_perturbed_splat"),
+            "splat_hole_fraction_mean": _mean(rows, "splat_hole_fraction"),
             "per_demo": rows,
-            "render_fps": statistics.median(fps),
+            # The augmentation's renderer (spartn.nerf.splat; bake time separate), and volume rendering.
+            "render_fps": statistics.median(fps_splat),
+            "render_fps_volume": statistics.median(fps),
+            "bake_seconds_median": statistics.median(bake_seconds),
             "device": dev if dev != "cuda" else f"cuda ({torch.cuda.get_device_name()})",
             "threads": torch.get_num_threads(),
             "cpu_count": os.cpu_count(),
