@@ -22,7 +22,8 @@ point between the fingertips, but the paper's simulated benchmark (GA-DDPG) reco
 labels teach centimetre-scale position corrections. ``pivot`` picks the frame ε acts in, rigidly attached to
 the end-effector: ``"ee"`` (the recorded frame), ``"cam"`` (the camera centre) or ``[x, y, z]`` (a point in the
 ee frame, ee axes; the benchmark's panda hand is :data:`spartn.sim.scene.PANDA_HAND_IN_EE` = ``[0, 0, -0.105]``). Then
-``ε_ee = T_ee_pivot @ ε @ T_pivot_ee`` and everything downstream (pose, label, camera) uses ``ε_ee``.
+``ε_ee = T_ee_pivot @ ε @ T_pivot_ee`` and everything downstream (pose, label, camera) uses ``ε_ee``. The
+default stays "ee": on paper-lite the hand pivot scored lower (README, "What the ablations show").
 """
 
 from __future__ import annotations
