@@ -385,6 +385,8 @@ def augment(
     fallback: Annotated[str | None, typer.Option(help="With --poses colmap: 'calibration' on COLMAP failure.")] = None,
     renderer: Annotated[str, typer.Option(
         help="NeRF renderer: splat (baked points, holes ray-marched; fast) or volume (every pixel).")] = "splat",
+    fill: Annotated[str, typer.Option(
+        help="Homography: out-of-view pixels black (default) or edge (nearest edge pixel repeated).")] = "black",
     seed: Annotated[int, typer.Option(help="Seed of NoiseDist.")] = 0,
     pivot: Annotated[str, typer.Option(
         help="Frame ε acts in: ee (the recorded end-effector), cam (camera centre), hand (the benchmark's panda "
@@ -403,6 +405,8 @@ def augment(
         raise SpartnInputError(f"--poses {poses!r}: choose calibration or colmap")
     if renderer not in ("splat", "volume"):
         raise SpartnInputError(f"--renderer {renderer!r}: choose splat or volume")
+    if fill not in ("black", "edge"):
+        raise SpartnInputError(f"--fill {fill!r}: choose black or edge")
     if n_aug < 1 or alpha < 0 or beta < 0:
         raise SpartnInputError("--n-aug must be ≥ 1 and --alpha/--beta ≥ 0")
     window = None
@@ -414,7 +418,7 @@ def augment(
                                pivot=pivot)
     except ValueError as e:
         raise SpartnInputError(f"--pivot: {e}") from None
-    kwargs = {"nerf_dir": nerfs, "poses": poses, "fallback": fallback, "renderer": renderer}
+    kwargs = {"nerf_dir": nerfs, "poses": poses, "fallback": fallback, "renderer": renderer, "fill": fill}
     s = run_augment(data, out, params, demos=parse_range(demos), synth_kwargs=kwargs, workers=workers,
                     ray_address=ray, quiet=quiet)
     fps = f"{s['frames_per_second']:.0f}" if s["frames_per_second"] else "n/a"

@@ -42,12 +42,13 @@ class HomographyState:
     K: np.ndarray  # (3, 3)
 
 
-def homography_warp(image: np.ndarray, K: np.ndarray, R_src_dst: np.ndarray) -> np.ndarray:
+def homography_warp(image: np.ndarray, K: np.ndarray, R_src_dst: np.ndarray, fill: str = "black") -> np.ndarray:
     """Render a camera rotated in place by ``R_src_dst`` from the source view (pure-rotation homography).
 
     A pixel x̃ of the rotated (destination) camera sees the ray ``K⁻¹ x̃`` in its frame, i.e. ``R_src_dst K⁻¹ x̃``
     in the source camera's frame, which projects to ``x = K R_src_dst K⁻¹ x̃`` (up to scale). Bilinear
-    sampling; pixels that fall outside the source view, or behind it, are black.
+    sampling; pixels that fall outside the source view, or behind it, are black (``fill="black"``) or repeat the
+    nearest edge pixel (``fill="edge"``: no black border telling the policy which rotation was applied).
 
     Args:
         image: (H, W, 3) uint8 source view.
@@ -59,6 +60,8 @@ def homography_warp(image: np.ndarray, K: np.ndarray, R_src_dst: np.ndarray) -> 
     import torch
     import torch.nn.functional as F
 
+    if fill not in ("black", "edge"):
+        raise ValueError(f"fill {fill!r}: expected 'black' or 'edge'")
     single = np.ndim(R_src_dst) == 2
     R = np.asarray(R_src_dst, dtype=np.float64).reshape(-1, 3, 3)
     h, w = image.shape[:2]
@@ -77,7 +80,7 @@ def homography_warp(image: np.ndarray, K: np.ndarray, R_src_dst: np.ndarray) -> 
         img,
         torch.from_numpy(grid.reshape(len(R), h, w, 2)).float(),
         mode="bilinear",
-        padding_mode="zeros",
+        padding_mode="zeros" if fill == "black" else "border",
         align_corners=False,
     )
     out = out.permute(0, 2, 3, 1).round().clamp(0, 255).to(torch.uint8).numpy()
@@ -96,6 +99,8 @@ class HomographySynthesizer:
     rotation_only: bool = True
     #: Requests whose camera centre is further than this from every frame are an error, not a silent bad warp.
     max_center_offset: float = 1e-6
+    #: Out-of-view pixels: "black" (the warp's natural result) or "edge" (nearest edge pixel repeated).
+    fill: str = "black"
 
     def fit(self, demo: Demo, camera: CameraInfo, gripper_mask: np.ndarray) -> HomographyState:
         return HomographyState(images=demo.images, T_world_cam=demo.T_world_cam(camera), K=camera.K)
@@ -110,7 +115,7 @@ class HomographySynthesizer:
         for k in np.unique(src):
             sel = np.flatnonzero(src == k)
             R_src_dst = (invert(state.T_world_cam[k]) @ T_world_cam[sel])[:, :3, :3]
-            out[sel] = homography_warp(state.images[k], state.K, R_src_dst)
+            out[sel] = homography_warp(state.images[k], state.K, R_src_dst, fill=self.fill)
         return out
 
 

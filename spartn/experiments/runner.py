@@ -91,6 +91,8 @@ def _augment_key(aug_cfg: dict, synth: str) -> dict:
         key.pop("pivot", None)
     if synth != "nerf":
         key.pop("renderer", None)  # only the NeRF synthesizer has a renderer to choose
+    if synth != "homography" or key.get("ha_fill", "black") == "black":
+        key.pop("ha_fill", None)  # only HA fills out-of-view pixels; the default keys like older runs
     return key
 
 
@@ -277,7 +279,8 @@ def run_experiment(
                 demos_path,
                 unit / f"aug_{synth}.hdf5",
                 params,
-                synth_kwargs={"nerf_dir": nerf_dir, "renderer": aug_cfg.get("renderer", "volume")},
+                synth_kwargs={"nerf_dir": nerf_dir, "renderer": aug_cfg.get("renderer", "volume"),
+                              "fill": aug_cfg.get("ha_fill", "black")},
                 workers=workers,
                 ray_address=ray_address,
                 quiet=quiet,

@@ -153,3 +153,25 @@ def test_homography_matches_pinhole_projection():
     centre = np.array([xs.mean() + 0.5, ys.mean() + 0.5])
     np.testing.assert_allclose(centre, x_dst, atol=0.75)
     np.testing.assert_allclose(invert(make_pose(R, np.zeros(3)))[:3, :3], R.T)
+
+
+def test_homography_fill_black_or_edge():
+    """Rotated views see past the source frame: black there by default, the nearest edge pixel with "edge";
+    inside the source frame both fills give the same pixels."""
+    h = w = 32
+    K = np.array([[16.0, 0, 16], [0, 16, 16], [0, 0, 1]])
+    img = np.random.default_rng(0).integers(40, 255, (h, w, 3), dtype=np.uint8)
+    R = Rotation.from_euler("xyz", [0.0, 0.3, 0.0]).as_matrix()
+    black = homography_warp(img, K, R)
+    edge = homography_warp(img, K, R, fill="edge")
+    outside = np.all(black == 0, axis=-1)
+    assert outside.mean() > 0.05 and not np.any(np.all(edge == 0, axis=-1))
+    # Pixels whose source point has all four bilinear taps inside the source frame.
+    v, u = np.mgrid[0:h, 0:w]
+    src = np.stack([u + 0.5, v + 0.5, np.ones((h, w))], -1) @ (K @ R @ np.linalg.inv(K)).T
+    x, y = src[..., 0] / src[..., 2], src[..., 1] / src[..., 2]
+    inside = (x > 1) & (x < w - 1) & (y > 1) & (y < h - 1)
+    assert inside.mean() > 0.5
+    np.testing.assert_array_equal(black[inside], edge[inside])
+    with pytest.raises(ValueError, match="fill"):
+        homography_warp(img, K, R, fill="mirror")

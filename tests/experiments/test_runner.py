@@ -89,3 +89,6 @@ def test_augment_cache_key_follows_the_pivot_only_where_it_matters():
     # The renderer decides only the NeRF set.
     splat = {**base, "renderer": "splat"}
     assert _augment_key(splat, "oracle") == base and _augment_key(splat, "nerf") == splat
+    edge = {**base, "ha_fill": "edge"}
+    assert _augment_key(edge, "homography") == edge and _augment_key(edge, "nerf") == base
+    assert _augment_key({**base, "ha_fill": "black"}, "homography") == base
