@@ -7,6 +7,7 @@ input (``DatasetError``, ``SpartnInputError``) become one line on stderr and exi
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -501,6 +502,31 @@ def train_cmd(
     valid = log.get("valid_loss")
     typer.echo(f"wrote {ckpt}: step {log['step']}, train loss {log['loss']:.4f}"
                + (f", valid loss {valid:.4f}" if valid is not None else ""))
+
+
+@app.command("policy-error")
+def policy_error(
+    checkpoint: Annotated[Path, typer.Argument(help="A policy checkpoint (or its run folder).")],
+    data: Annotated[Path, typer.Option(help="Demonstrations to compare with (DESIGN §3), ideally unseen ones.")],
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+):
+    """Offline action error on a demo file: translation / rotation / gripper, normalised and decoded."""
+    from spartn.policy import Policy
+    from spartn.policy.offline import action_errors
+
+    if not data.exists():
+        raise SpartnInputError(f"{data}: no such file")
+    try:
+        r = action_errors(Policy.load(checkpoint), data)
+    except (FileNotFoundError, ValueError) as err:
+        raise SpartnInputError(f"{checkpoint}: {err}") from None
+    if as_json:
+        typer.echo(json.dumps(r))
+        return
+    typer.echo(f"{r['frames']} frames: |Δ| translation {r['translation_abs_error']:.4f} "
+               f"({1000 * r['translation_error_m']:.1f} mm), rotation {r['rotation_abs_error']:.4f} "
+               f"({math.degrees(r['rotation_error_rad']):.2f}°), gripper disagreement "
+               f"{100 * r['gripper_disagreement']:.1f} %")
 
 
 @app.command("dagger")
