@@ -33,13 +33,101 @@ def aggregate(out: Path, methods, seeds, sets) -> dict:
     return table
 
 
+def capped_failures(out: Path, methods, seeds, sets) -> dict:
+    """``{method: {set: fraction}}``: of all failed episodes (pooled over seeds), how many ran out of steps.
+
+    A failure is either *capped* (the policy never closed the gripper within ``max_steps``: it hovered or
+    drifted) or a closing in the wrong place. The split tells "the policy is lost" from "the grasp is off".
+    """
+    table: dict = {}
+    for m in methods:
+        for set_name in sets:
+            failed = capped = 0
+            for seed in seeds:
+                p = out / "eval" / m.name / f"seed_{seed}" / set_name / "results.json"
+                if not p.exists():
+                    continue
+                r = json.loads(p.read_text())
+                cap = int(r.get("max_steps", 40))
+                for t in r.get("trials", []):
+                    if not t["success"]:
+                        failed += 1
+                        capped += int(t["steps"] >= cap)
+            if failed:
+                table.setdefault(m.name, {})[set_name] = capped / failed
+    return table
+
+
+def action_error_table(out: Path, methods, seeds, data: Path, policy_dir) -> dict:
+    """``{method: mean over seeds of spartn.policy.offline.action_errors}`` on ``data`` (cached per policy).
+
+    Each policy's numbers are cached in ``eval/<method>/seed_<s>/action_error.json`` next to its evaluations,
+    keyed on the checkpoint's mtime and the data file, so re-making a report costs nothing.
+    """
+    from spartn.policy import Policy
+    from spartn.policy.offline import action_errors
+
+    table: dict = {}
+    for m in methods:
+        rows = []
+        for seed in seeds:
+            done = policy_dir(m, seed) / "done.json"
+            if not done.exists():
+                continue
+            ckpt = json.loads(done.read_text())["checkpoint"]
+            key = {"checkpoint": ckpt, "mtime": os.path.getmtime(ckpt), "data": str(data),
+                   "data_mtime": os.path.getmtime(data)}
+            cache = out / "eval" / m.name / f"seed_{seed}" / "action_error.json"
+            if cache.exists() and (c := json.loads(cache.read_text())).get("key") == key:
+                rows.append(c["errors"])
+                continue
+            errors = action_errors(Policy.load(ckpt, threads=1), data)
+            cache.parent.mkdir(parents=True, exist_ok=True)
+            tmp = cache.with_name(f".action_error.json.tmp-{os.getpid()}")
+            tmp.write_text(json.dumps({"key": key, "errors": errors}))
+            os.replace(tmp, cache)
+            rows.append(errors)
+        if rows:
+            table[m.name] = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
+    return table
+
+
+def diagnostics_markdown(capped: dict, errors: dict, methods, sets, data_name: str) -> list[str]:
+    """The "why" table under Table 1: failure kind per set and the offline action error per method."""
+    if not capped and not errors:
+        return []
+    lines = [
+        "",
+        "## Diagnostics",
+        "",
+        "Capped: the share of failed episodes that used every step without a grasp (the rest closed in the wrong "
+        f"place). Action error: mean over seeds of `spartn policy-error` on `{data_name}` (frames off the expert's "
+        "path; methods that train on that file see them in training).",
+        "",
+        "| Method | " + " | ".join(f"capped, {s}" for s in sets)
+        + " | translation error (mm) | rotation error (°) | gripper disagreement |",
+        "|---|" + "---|" * (len(sets) + 3),
+    ]
+    for m in methods:
+        c = capped.get(m.name, {})
+        e = errors.get(m.name)
+        cells = [f"{100 * c[s]:.0f} %" if s in c else "—" for s in sets]
+        if e:
+            cells += [f"{1000 * e['translation_error_m']:.2f}", f"{np.degrees(e['rotation_error_rad']):.2f}",
+                      f"{100 * e['gripper_disagreement']:.1f} %"]
+        else:
+            cells += ["—"] * 3
+        lines.append(f"| {m.name} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def _fmt(cell: dict | None) -> str:
     if not cell:
         return "—"
     return f"{100 * cell['mean']:.1f} ± {100 * cell['se']:.1f}"
 
 
-def markdown_tables(table: dict, methods, sets, config: dict, timings: dict) -> str:
+def markdown_tables(table: dict, methods, sets, config: dict, timings: dict, diagnostics: list[str] = ()) -> str:
     lines = [f"# spartn experiment: {config['experiment'].get('profile', '?')}", ""]
     seeds = config["experiment"]["seeds"]
     lines.append(
@@ -69,6 +157,7 @@ def markdown_tables(table: dict, methods, sets, config: dict, timings: dict) -> 
         for a, b in pairs:
             lines.append(f"| {a} | without | {_fmt(table[a].get(s0))} |")
             lines.append(f"| {a} | with | {_fmt(table[b].get(s0))} |")
+    lines += list(diagnostics)
     lines += ["", "## Where the time went", "", "| stage | wall seconds | what |", "|---|---|---|"]
     for stage, info in timings.items():
         what = ", ".join(f"{k}={v}" for k, v in info.items() if k not in ("seconds", "key", "cached"))
@@ -117,17 +206,31 @@ def plot_fidelity(audit: dict, path: Path) -> None:
     plt.close(fig)
 
 
-def write_report(out: Path, config: dict, methods, seeds, timings: dict) -> dict:
-    """Write results.json, results.md and the plots under ``out/report``; returns results.json's content."""
+def write_report(out: Path, config: dict, methods, seeds, timings: dict, policy_dir=None) -> dict:
+    """Write results.json, results.md and the plots under ``out/report``; returns results.json's content.
+
+    ``policy_dir(method, seed)`` is where the runner keeps a policy's ``done.json`` (default
+    ``policies/<method>/seed_<s>``).
+    """
+    if policy_dir is None:
+        def policy_dir(m, seed):
+            return Path(out) / "policies" / m.name / f"seed_{seed}"
     out = Path(out)
     sets = list(config["eval"]["sets"])
     table = aggregate(out, methods, seeds, sets)
     report = out / "report"
     report.mkdir(parents=True, exist_ok=True)
-    results = {"profile": config["experiment"].get("profile"), "methods": table, "timings": timings, "config": config}
+    capped = capped_failures(out, methods, seeds, sets)
+    # Offline action error on DART's demos: states off the expert's path, labelled by the expert.
+    data = next((p for p in (out / "collect" / "dart.hdf5", out / "collect" / "demos.hdf5") if p.exists()), None)
+    errors = action_error_table(out, methods, seeds, data, policy_dir) if data is not None else {}
+    results = {"profile": config["experiment"].get("profile"), "methods": table, "timings": timings, "config": config,
+               "diagnostics": {"capped_failure_fraction": capped, "action_error": errors,
+                               "action_error_data": data.name if data is not None else None}}
+    diag = diagnostics_markdown(capped, errors, methods, sets, data.name if data is not None else "—")
     for name, text in (
         ("results.json", json.dumps(results, indent=2)),
-        ("results.md", markdown_tables(table, methods, sets, config, timings)),
+        ("results.md", markdown_tables(table, methods, sets, config, timings, diag)),
     ):
         tmp = out / f"{name}.tmp-{os.getpid()}"
         tmp.write_text(text)

@@ -402,7 +402,7 @@ def run_experiment(
     from spartn.experiments.report import write_report
 
     t0 = time.perf_counter()
-    results = write_report(out, config, methods, seeds, timings)
+    results = write_report(out, config, methods, seeds, timings, policy_dir=policy_dir)
     timings["report"] = {"seconds": round(time.perf_counter() - t0, 1)}
     timings_path.write_text(json.dumps(timings, indent=2))
     return results

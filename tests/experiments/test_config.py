@@ -77,3 +77,21 @@ def test_aggregate_mean_and_standard_error(tmp_path):
     md = markdown_tables(table, methods, ["heldout-ood"], load_profile("quick"), {"collect": {"seconds": 3.0}})
     assert "| spartn | RGB | 70.0 ± 5.8 |" in md
     assert "| collect | 3.0 |" in md
+
+
+def test_capped_failures_split_failed_episodes_by_kind(tmp_path):
+    from spartn.experiments.report import capped_failures, diagnostics_markdown
+
+    trials = [{"success": True, "steps": 12}, {"success": False, "steps": 40}, {"success": False, "steps": 17},
+              {"success": False, "steps": 40}]
+    for seed in (0, 1):
+        p = tmp_path / "eval" / "bc" / f"seed_{seed}" / "heldout-ood"
+        p.mkdir(parents=True)
+        # Seed 1's file predates "max_steps" in results.json: the benchmark's 40 is assumed.
+        body = {"success_rate": 0.25, "trials": trials} | ({"max_steps": 40} if seed == 0 else {})
+        (p / "results.json").write_text(json.dumps(body))
+    methods = [parse_method("bc"), parse_method("spartn")]
+    capped = capped_failures(tmp_path, methods, [0, 1], ["heldout-ood"])
+    assert capped == {"bc": {"heldout-ood": pytest.approx(4 / 6)}}
+    md = "\n".join(diagnostics_markdown(capped, {}, methods, ["heldout-ood"], "dart.hdf5"))
+    assert "| bc | 67 % | — | — | — |" in md and "| spartn | — |" in md

@@ -30,6 +30,13 @@ def test_quick_pipeline_end_to_end_and_resume(tmp_path):
         assert 0.0 <= rate["mean"] <= 1.0 and len(rate["seeds"]) == 1
     assert (out / "results.md").read_text().count("| RGB |") == 3
     assert json.loads((out / "results.json").read_text())["methods"] == results["methods"]
+    # Diagnostics: failure kinds and the offline action error of every policy, on DART's demos when collected.
+    diag = results["diagnostics"]
+    assert set(diag["action_error"]) == {"bc", "spartn", "ha"}
+    assert all(e["frames"] > 0 and e["rotation_error_rad"] > 0 for e in diag["action_error"].values())
+    assert all(0.0 <= f <= 1.0 for cells in diag["capped_failure_fraction"].values() for f in cells.values())
+    assert "## Diagnostics" in (out / "results.md").read_text()
+    assert (out / "eval" / "bc" / "seed_0" / "action_error.json").exists()
     for name in ("success.png", "augmented_views.png"):
         assert (out / "report" / name).stat().st_size > 1000
     assert list((out / "report" / "videos").glob("*.mp4"))
