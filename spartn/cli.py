@@ -450,12 +450,15 @@ def bench_augment(
     demos: Annotated[int, typer.Option(help="Demos to augment.")] = 2,
     n_aug: Annotated[int, typer.Option(help="N_aug.")] = 20,
     synths: Annotated[str, typer.Option(help="Comma-separated synthesizers.")] = "homography,oracle,nerf",
+    renderer: Annotated[str, typer.Option(help="NeRF renderer: splat (baked points) | volume.")] = "splat",
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ):
     """Frames per second of each synthesizer (render + splice + label; NeRF fitting timed separately)."""
     from spartn.augment.bench import bench_augment as run_bench
 
-    result = run_bench(data=data, demos=demos, n_aug=n_aug, synths=synths.split(","))
+    if renderer not in ("splat", "volume"):
+        raise SpartnInputError(f"--renderer {renderer!r}: expected splat or volume")
+    result = run_bench(data=data, demos=demos, n_aug=n_aug, synths=synths.split(","), renderer=renderer)
     typer.echo(json.dumps(result) if as_json else "\n".join(f"{k}: {v}" for k, v in result.items()))
 
 

@@ -19,8 +19,13 @@ from spartn.augment.synthesizers import make_synthesizer
 from spartn.data import load_demos
 
 
-def bench_augment(data=None, demos: int = 2, n_aug: int = 20, synths=("homography", "oracle", "nerf"), seed=0):
-    """Returns ``{"frames_per_second": {synth: fps}, "fit_seconds": {synth: s}, "image_size", "threads", ...}``."""
+def bench_augment(data=None, demos: int = 2, n_aug: int = 20, synths=("homography", "oracle", "nerf"), seed=0,
+                  renderer: str = "splat"):
+    """Returns ``{"frames_per_second": {synth: fps}, "fit_seconds": {synth: s}, "image_size", "threads", ...}``.
+
+    ``renderer`` is the NeRF synthesizer's (``splat``: baked points, its bake counted in ``fit_seconds``;
+    ``volume``: ray marching every pixel).
+    """
     with tempfile.TemporaryDirectory() as tmp:
         if data is None:
             from spartn.sim.collect import collect
@@ -31,7 +36,7 @@ def bench_augment(data=None, demos: int = 2, n_aug: int = 20, synths=("homograph
         fps, fit_s = {}, {}
         params = AugmentParams(n_aug=n_aug, seed=seed)
         for name in synths:
-            synth = make_synthesizer(name)
+            synth = make_synthesizer(name, renderer=renderer)
             frames, render_t, fit_t = 0, 0.0, 0.0
             for demo in loaded:
                 out, stats = fit_and_augment(demo, meta, synth, params)
@@ -45,6 +50,7 @@ def bench_augment(data=None, demos: int = 2, n_aug: int = 20, synths=("homograph
         "fit_seconds_per_demo": fit_s,
         "image_size": [int(meta.camera.height), int(meta.camera.width)],
         "n_aug": n_aug,
+        "nerf_renderer": renderer,
         "demos": len(loaded),
         "threads": torch.get_num_threads(),
         "cpus": os.cpu_count(),

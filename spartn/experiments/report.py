@@ -101,8 +101,9 @@ def diagnostics_markdown(capped: dict, errors: dict, methods, sets, data_name: s
         "## Diagnostics",
         "",
         "Capped: the share of failed episodes that used every step without a grasp (the rest closed in the wrong "
-        f"place). Action error: mean over seeds of `spartn policy-error` on `{data_name}` (frames off the expert's "
-        "path; methods that train on that file see them in training).",
+        f"place). Action error: mean over seeds of `spartn policy-error` on `{data_name}` "
+        + ("(DART's demos: states off the expert's path, expert labels; `dart` trains on them)."
+           if data_name == "dart.hdf5" else "(the training demos, as no DART demos were collected: a training error)."),
         "",
         "| Method | " + " | ".join(f"capped, {s}" for s in sets)
         + " | translation error (mm) | rotation error (°) | gripper disagreement |",
