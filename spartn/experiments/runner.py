@@ -192,7 +192,9 @@ def run_experiment(
 
     # ---- collect -------------------------------------------------------------------------------------------
     demos_path, dart_path = out / "collect" / "demos.hdf5", out / "collect" / "dart.hdf5"
-    need_dart = any(m.data == "dart" for m in methods) and int(col.get("dart_episodes", 0)) > 0
+    # DART's demos train the `dart` method and are the report's held-out frames for the offline action error
+    # (Diagnostics), so they are collected whenever the profile budgets them, whichever methods run.
+    need_dart = int(col.get("dart_episodes", 0)) > 0
 
     def collect_stage():
         from spartn.sim.collect import collect

@@ -8,7 +8,7 @@ from spartn.experiments import run_experiment
 
 TINY = [
     "collect.episodes=2",
-    "collect.dart_episodes=0",
+    "collect.dart_episodes=1",
     "nerf.steps=20",
     "augment.n_aug=2",
     "train.steps=10",
@@ -32,6 +32,7 @@ def test_quick_pipeline_end_to_end_and_resume(tmp_path):
     assert json.loads((out / "results.json").read_text())["methods"] == results["methods"]
     # Diagnostics: failure kinds and the offline action error of every policy, on DART's demos when collected.
     diag = results["diagnostics"]
+    assert diag["action_error_data"] == "dart.hdf5"  # collected for the diagnostics though no method trains on it
     assert set(diag["action_error"]) == {"bc", "spartn", "ha"}
     assert all(e["frames"] > 0 and e["rotation_error_rad"] > 0 for e in diag["action_error"].values())
     assert all(0.0 <= f <= 1.0 for cells in diag["capped_failure_fraction"].values() for f in cells.values())
