@@ -83,11 +83,14 @@ def map_jobs(
 
 
 def _map_ray(fn, jobs, workers, ray_address, num_gpus_per_task, desc, quiet) -> list[Any]:
+    if ray_address == "local":
+        # Our own single-machine cluster needs no token. Ray reads this when it is first imported (ray ≥ 2.5x
+        # caches its config then), so it is set before the import; a remote cluster's auth is left to the user.
+        os.environ.setdefault("RAY_AUTH_MODE", "disabled")
     import ray
 
     started = False
     if not ray.is_initialized():
-        os.environ.setdefault("RAY_AUTH_MODE", "disabled")
         kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": not quiet}
         if ray_address == "local":
             kwargs["num_cpus"] = max(1, workers)

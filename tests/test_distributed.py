@@ -29,8 +29,10 @@ JOBS = [{"x": i, "seed": 10 + i} for i in range(5)]
 
 @pytest.fixture(scope="module")
 def ray_cluster(tmp_path_factory):
-    ray = pytest.importorskip("ray")
+    # Before the import: ray reads its auth mode once, when first imported. With token auth the client would
+    # also write a token into ~/.ray, and the tests write nothing to the home folder.
     os.environ["RAY_AUTH_MODE"] = "disabled"
+    ray = pytest.importorskip("ray")
     tmp = tmp_path_factory.mktemp("ray")
     ray.init(num_cpus=2, include_dashboard=False, _temp_dir=str(tmp), log_to_driver=False,
              runtime_env={"env_vars": {"RAY_AUTH_MODE": "disabled"}})
