@@ -519,10 +519,7 @@ def policy_error(
 
     if not data.exists():
         raise SpartnInputError(f"{data}: no such file")
-    try:
-        r = action_errors(Policy.load(checkpoint), data)
-    except (FileNotFoundError, ValueError) as err:
-        raise SpartnInputError(f"{checkpoint}: {err}") from None
+    r = action_errors(Policy.load(checkpoint), data)  # a bad checkpoint or dataset is one line (main)
     if as_json:
         typer.echo(json.dumps(r))
         return
@@ -736,10 +733,11 @@ def experiment(
 def main() -> None:
     """Entry point: run the app, turning input errors into one line and exit code 2 (no traceback)."""
     from spartn.data.schema import DatasetError
+    from spartn.policy.inference import CheckpointError
 
     try:
         app()
-    except (DatasetError, SpartnInputError) as err:
+    except (DatasetError, SpartnInputError, CheckpointError) as err:
         typer.echo(f"error: {err}", err=True)
         sys.exit(2)
     except FileNotFoundError as err:

@@ -6,8 +6,8 @@
 * :mod:`spartn.policy.losses` — point-matching, MSE and gripper BCE.
 """
 
-from spartn.policy.inference import Policy
+from spartn.policy.inference import CheckpointError, Policy
 from spartn.policy.model import BCPolicy, PolicyConfig
 from spartn.policy.trainer import TrainConfig, train
 
-__all__ = ["BCPolicy", "Policy", "PolicyConfig", "TrainConfig", "train"]
+__all__ = ["BCPolicy", "CheckpointError", "Policy", "PolicyConfig", "TrainConfig", "train"]

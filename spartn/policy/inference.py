@@ -17,6 +17,10 @@ from spartn.geometry import GRIPPER_CLOSE, GRIPPER_OPEN
 from spartn.policy.model import BCPolicy, PolicyConfig
 
 
+class CheckpointError(ValueError):
+    """A file that is not a readable spartn policy checkpoint. ``str()`` is one line naming the file."""
+
+
 class Policy:
     """A trained BC policy in eval mode: ``act(image uint8 (H, W, 3), T_world_ee (4, 4)) -> (7,)``."""
 
@@ -39,9 +43,12 @@ class Policy:
             path = path / "checkpoint.pt"
         if not path.exists():
             raise FileNotFoundError(2, "no such file", str(path))
-        ckpt = torch.load(path, map_location=device or "cpu", weights_only=False)
+        try:
+            ckpt = torch.load(path, map_location=device or "cpu", weights_only=False)
+        except Exception as err:  # torch raises pickle, zip, EOF or runtime errors for a file it cannot read
+            raise CheckpointError(f"{path}: not a readable checkpoint ({type(err).__name__})") from err
         if not isinstance(ckpt, dict) or "policy_config" not in ckpt or "model" not in ckpt:
-            raise ValueError(f"{path}: not a spartn policy checkpoint")
+            raise CheckpointError(f"{path}: not a spartn policy checkpoint")
         model = BCPolicy(PolicyConfig.from_dict(ckpt["policy_config"]))
         model.load_state_dict(ckpt["model"])
         return cls(model.to(device or "cpu"), np.asarray(ckpt["action_scale"]), path, threads)

@@ -67,3 +67,9 @@ def test_policy_error_command(tmp_path, demos_file):
     proc = subprocess.run([sys.executable, "-m", "spartn.cli", "policy-error", str(out), "--data",
                            str(tmp_path / "nope.hdf5")], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "nope.hdf5: no such file" in proc.stderr and "Traceback" not in proc.stderr
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"not a checkpoint")
+    proc = subprocess.run([sys.executable, "-m", "spartn.cli", "policy-error", str(junk), "--data", str(demos_file)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "junk.pt: not a readable checkpoint" in proc.stderr
+    assert "Traceback" not in proc.stderr
