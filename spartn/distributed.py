@@ -84,8 +84,8 @@ def map_jobs(
 
 def _map_ray(fn, jobs, workers, ray_address, num_gpus_per_task, desc, quiet) -> list[Any]:
     if ray_address == "local":
-        # Our own single-machine cluster needs no token. Ray reads this when it is first imported (ray ≥ 2.5x
-        # caches its config then), so it is set before the import; a remote cluster's auth is left to the user.
+        # Our own single-machine cluster needs no token. Ray reads this once, when it is first imported (2.61
+        # does), so it is set before the import; a remote cluster's auth is left to the user.
         os.environ.setdefault("RAY_AUTH_MODE", "disabled")
     import ray
 

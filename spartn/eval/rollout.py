@@ -213,7 +213,7 @@ def evaluate(policy, objects, trials: int, seed: int, out_dir, videos: int = 0, 
     Returns:
         the results dict: ``success_rate`` (0–1), ``stderr``, ``per_object`` {name: rate},
         ``trials`` [{object, trial, seed, success, steps}], ``policy``, ``objects``, ``seed``, ``n_trials``,
-        ``max_steps`` and ``capped_failures`` (failed trials that used every step).
+        ``max_steps`` (the episode cap the trials ran under).
     """
     from spartn.progress import progress_bar
     from spartn.sim.scene import SceneConfig
@@ -267,9 +267,7 @@ def evaluate(policy, objects, trials: int, seed: int, out_dir, videos: int = 0, 
         "objects": objects if isinstance(objects, str) else [o.name for o in objs],
         "seed": int(seed),
         "n_trials": trials,
-        "max_steps": steps_cap,
-        # Failures that ran out of steps (never grasped in time) rather than closing on nothing.
-        "capped_failures": sum(1 for r in results if not r["success"] and r["steps"] >= steps_cap),
+        "max_steps": steps_cap,  # a failed trial with this many steps ran out of time (the report counts them)
         "videos": video_paths,
     })
     path = out_dir / "results.json"

@@ -13,6 +13,12 @@ import numpy as np
 SET_TITLES = {"heldout-ood": "held-out OOD (paper: YCB)", "heldout-id": "held-out ID (paper: ShapeNet)"}
 
 
+def _eval_results(out: Path, m, seeds, set_name: str) -> list[dict]:
+    """The ``results.json`` of every seed of ``m`` evaluated on ``set_name`` (seeds not evaluated are skipped)."""
+    paths = (out / "eval" / m.name / f"seed_{seed}" / set_name / "results.json" for seed in seeds)
+    return [json.loads(p.read_text()) for p in paths if p.exists()]
+
+
 def aggregate(out: Path, methods, seeds, sets) -> dict:
     """``{method: {set: {"mean", "se", "seeds"}}}`` from ``eval/<method>/seed_<s>/<set>/results.json``.
 
@@ -21,11 +27,7 @@ def aggregate(out: Path, methods, seeds, sets) -> dict:
     table: dict = {}
     for m in methods:
         for set_name in sets:
-            rates = []
-            for seed in seeds:
-                p = out / "eval" / m.name / f"seed_{seed}" / set_name / "results.json"
-                if p.exists():
-                    rates.append(float(json.loads(p.read_text())["success_rate"]))
+            rates = [float(r["success_rate"]) for r in _eval_results(out, m, seeds, set_name)]
             if not rates:
                 continue
             se = float(np.std(rates, ddof=1) / np.sqrt(len(rates))) if len(rates) > 1 else 0.0
@@ -43,11 +45,7 @@ def capped_failures(out: Path, methods, seeds, sets) -> dict:
     for m in methods:
         for set_name in sets:
             failed = capped = 0
-            for seed in seeds:
-                p = out / "eval" / m.name / f"seed_{seed}" / set_name / "results.json"
-                if not p.exists():
-                    continue
-                r = json.loads(p.read_text())
+            for r in _eval_results(out, m, seeds, set_name):
                 cap = int(r.get("max_steps", 40))
                 for t in r.get("trials", []):
                     if not t["success"]:
@@ -207,15 +205,11 @@ def plot_fidelity(audit: dict, path: Path) -> None:
     plt.close(fig)
 
 
-def write_report(out: Path, config: dict, methods, seeds, timings: dict, policy_dir=None) -> dict:
+def write_report(out: Path, config: dict, methods, seeds, timings: dict, policy_dir) -> dict:
     """Write results.json, results.md and the plots under ``out/report``; returns results.json's content.
 
-    ``policy_dir(method, seed)`` is where the runner keeps a policy's ``done.json`` (default
-    ``policies/<method>/seed_<s>``).
+    ``policy_dir(method, seed)`` is the runner's folder for a policy (its ``done.json`` names the checkpoint).
     """
-    if policy_dir is None:
-        def policy_dir(m, seed):
-            return Path(out) / "policies" / m.name / f"seed_{seed}"
     out = Path(out)
     sets = list(config["eval"]["sets"])
     table = aggregate(out, methods, seeds, sets)
