@@ -17,7 +17,7 @@ from pathlib import Path
 import torch
 import torch.nn.functional as F
 
-from spartn.nerf import volrend
+from spartn.nerf import trilinear, volrend
 from spartn.nerf.rays import EXTENT, OUTER, contract, sample_depths
 
 #: Density is per unit of contracted length × this factor, so its meaning survives coarse-to-fine upsampling.
@@ -139,19 +139,23 @@ class Field(torch.nn.Module):
         return contract((x_world - self.centre) / self.half_extent)
 
     # ------------------------------------------------------------------------------------------ the field
-    def _lookup(self, grid: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
-        """Trilinear lookup of (1, C, R, R, R) at contracted points y (P, 3) → (P, C)."""
-        g = (y / EXTENT).reshape(1, 1, 1, -1, 3)
-        out = F.grid_sample(grid, g, mode="bilinear", padding_mode="border", align_corners=True)
-        return out.reshape(grid.shape[1], -1).T
+    def corners(self, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Trilinear corner nodes and weights (:func:`spartn.nerf.trilinear.corners`) of contracted points y (P, 3)."""
+        return trilinear.corners(y / EXTENT, self.resolution)
 
-    def sigma(self, y: torch.Tensor) -> torch.Tensor:
-        """Density (P,) at contracted points y (P, 3), per unit contracted length × :data:`DENSITY_UNIT`."""
-        return F.softplus(self._lookup(self.density, y)[:, 0] + self.shift)
+    def sigma(self, y: torch.Tensor, corners=None) -> torch.Tensor:
+        """Density (P,) at contracted points y (P, 3), per unit contracted length × :data:`DENSITY_UNIT`.
+        ``corners``: y's :meth:`corners`, when already computed."""
+        idx, w = self.corners(y) if corners is None else corners
+        return F.softplus(trilinear.gather(self.density, idx, w)[:, 0] + self.shift)
 
-    def rgb(self, y: torch.Tensor, viewdirs: torch.Tensor) -> torch.Tensor:
+    def rgb(self, y: torch.Tensor, viewdirs: torch.Tensor, corners=None) -> torch.Tensor:
         """Colour (P, 3) in [0, 1] at contracted points y (P, 3) seen along unit directions (P, 3)."""
-        f = self._lookup(self.features, y)
+        idx, w = self.corners(y) if corners is None else corners
+        return self._color(trilinear.gather(self.features, idx, w), viewdirs)
+
+    def _color(self, f: torch.Tensor, viewdirs: torch.Tensor) -> torch.Tensor:
+        """Colour features (P, C) → RGB (P, 3) in [0, 1]."""
         if self.config.color == "rgb":
             return torch.sigmoid(f)
         f = f.reshape(-1, 3, 4)
@@ -182,8 +186,9 @@ class Field(torch.nn.Module):
                   ) -> tuple[torch.Tensor, torch.Tensor]:
         """Volume-render sampled rays (Alg. 1 "NeRF-Render").
 
-        Samples in unoccupied cells get zero density without touching the grids; colour is looked up only
-        where the weight exceeds ``weight_threshold`` (their contribution is negligible).
+        Samples in unoccupied cells get zero density without touching the grids; density and colour are looked
+        up together at the others (the renderers skip colour below ``weight_threshold``; see
+        :meth:`render_rays_packed`).
 
         Args:
             y_mid (R, S, 3), s_delta (R, S): from :meth:`ray_samples`; viewdirs (R, 3) unit directions;
@@ -191,23 +196,24 @@ class Field(torch.nn.Module):
         Returns:
             rgb (R, 3) in [0, 1] composited over the learned background, weights (R, S).
         """
-        cfg = self.config
         if cells is None:
             cells = self.occupancy_cells(y_mid)
         n_rays, n_samples = s_delta.shape
         y_flat = y_mid.reshape(-1, 3)
         occ = self.occupancy.reshape(-1)[cells.reshape(-1)].nonzero().squeeze(1)
         sigma = s_delta.new_zeros(n_rays * n_samples)
+        rgb = s_delta.new_zeros(n_rays, 3)
         if len(occ):
-            sigma = sigma.index_put((occ,), self.sigma(y_flat.index_select(0, occ)))
+            # One lookup of both grids at the occupied samples: while training, colour carries weight at
+            # nearly all of them (99.8 % above 1e-4), and one pass shares the corners and the scatter.
+            out = trilinear.gather((self.density, self.features), *self.corners(y_flat.index_select(0, occ)))
+            sigma = sigma.index_put((occ,), F.softplus(out[:, 0] + self.shift))
+            rows = occ // n_samples
+            c = self._color(out[:, 1:], viewdirs.index_select(0, rows))
         weights = _weights(s_delta, sigma.reshape(n_rays, n_samples))
         w_flat = weights.reshape(-1)
-        keep = (w_flat.detach() > cfg.weight_threshold).nonzero().squeeze(1)
-        rgb = s_delta.new_zeros(n_rays, 3)
-        if len(keep):
-            rows = keep // n_samples
-            c = self.rgb(y_flat.index_select(0, keep), viewdirs.index_select(0, rows))
-            rgb = rgb.index_add(0, rows, c * w_flat.index_select(0, keep)[:, None])
+        if len(occ):
+            rgb = rgb.index_add(0, rows, c * w_flat.index_select(0, occ)[:, None])
         if self.training and len(occ):
             with torch.no_grad():
                 self._cell_weight.scatter_reduce_(0, cells.reshape(-1).index_select(0, occ),
@@ -304,19 +310,15 @@ class Field(torch.nn.Module):
         sigma = s_delta.new_zeros(n_rays * n_s)
         rgb = t.new_zeros(n_rays, 3)
         if len(occ):
-            sigma.index_copy_(0, occ, F.softplus(self._grid(self.density, g_mid.index_select(0, occ))[0] + self.shift))
+            dens = self._grid(self.density, g_mid.index_select(0, occ))[:, 0]
+            sigma.index_copy_(0, occ, F.softplus(dens + self.shift))
         w = _weights(s_delta, sigma.reshape(n_rays, n_s))  # (R, S)
         w_flat = w.reshape(-1)
         keep = (w_flat > cfg.weight_threshold).nonzero().squeeze(1)  # (K,) ⊆ occupied samples
         if len(keep):
             rows = keep.div(n_s, rounding_mode="floor")
-            f = self._grid(self.features, g_mid.index_select(0, keep)).T  # (K, C)
-            if cfg.color == "rgb":
-                c = torch.sigmoid(f)
-            else:
-                vd = rays.viewdirs.index_select(0, rows)
-                basis = torch.cat([torch.full_like(vd[:, :1], _SH_C0), _SH_C1 * vd[:, [1, 2, 0]]], dim=-1)
-                c = torch.sigmoid((f.reshape(-1, 3, 4) * basis[:, None, :]).sum(-1))
+            vd = rays.viewdirs.index_select(0, rows) if cfg.color != "rgb" else None
+            c = self._color(self._grid(self.features, g_mid.index_select(0, keep)), vd)  # (K, 3)
             rgb.index_add_(0, rows, c.mul_(w_flat.index_select(0, keep)[:, None]))
         t_mid = (t[:, 1:] + t[:, :-1]).mul_(0.5)
         opacity = w.sum(-1)
@@ -331,10 +333,8 @@ class Field(torch.nn.Module):
 
     @staticmethod
     def _grid(grid: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
-        """Trilinear lookup of (1, C, R, R, R) at grid coordinates g (P, 3) in [-1, 1] → (C, P)."""
-        out = F.grid_sample(grid, g.reshape(1, 1, 1, -1, 3), mode="bilinear", padding_mode="border",
-                            align_corners=True)
-        return out.reshape(grid.shape[1], -1)
+        """Trilinear lookup of (1, C, R, R, R) at grid coordinates g (P, 3) in [-1, 1] → (P, C)."""
+        return trilinear.gather(grid, *trilinear.corners(g, grid.shape[-1]))
 
     def render_rays(self, rays: RayBundle, jitter: torch.Tensor | None = None):
         """Render rays: rgb (R, 3) in [0, 1], depth (R,) expected camera depth in metres (the background

@@ -201,7 +201,7 @@ def fit(images, T_nerf_cam, K, mask=None, config: FieldConfig | None = None, dev
             sd = s_delta / DENSITY_UNIT
             s_mid = torch.cumsum(sd, dim=-1) - 0.5 * sd
             loss = loss + config.distortion * distortion_loss(weights, s_mid, sd).mean()
-        opt.zero_grad(set_to_none=True)
+        opt.zero_grad(set_to_none=False)  # keep the grid-sized buffers: fresh ones cost page faults per step
         loss.backward()
         if step % config.tv_every == 0 and step < config.tv_until * config.steps:
             add_tv_grad_(field.density, config.tv_density * config.tv_every)
