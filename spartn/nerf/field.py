@@ -34,9 +34,10 @@ class FieldConfig:
     """
 
     steps: int = 300
-    rays_per_step: int = 4096
-    #: (fraction of steps, grid resolution) — coarse-to-fine schedule of the dense grids.
-    grid_schedule: tuple = ((0.0, 64), (0.3, 96), (0.6, 128))
+    rays_per_step: int = 3072
+    #: (fraction of steps, grid resolution) — coarse-to-fine schedule of the dense grids. A step costs per
+    #: sample, hardly per voxel (spartn.nerf.trilinear), so the final grid is finer than DVGO's 128³.
+    grid_schedule: tuple = ((0.0, 64), (0.3, 96), (0.6, 160))
     occupancy_res: int = 64
     occupancy_every: int = 16
     occupancy_warmup: int = 32
@@ -45,7 +46,7 @@ class FieldConfig:
     near: float = 0.035
     far: float = 50.0  # the contracted outer shell reaches it, so sky and far floor are opaque geometry
     inner_depth: float = 0.25
-    n_inner: int = 48
+    n_inner: int = 40
     n_outer: int = 16
     lr_density: float = 0.1
     lr_color: float = 0.1
@@ -333,8 +334,14 @@ class Field(torch.nn.Module):
 
     @staticmethod
     def _grid(grid: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
-        """Trilinear lookup of (1, C, R, R, R) at grid coordinates g (P, 3) in [-1, 1] → (P, C)."""
-        return trilinear.gather(grid, *trilinear.corners(g, grid.shape[-1]))
+        """Trilinear lookup of (1, C, R, R, R) at grid coordinates g (P, 3) in [-1, 1] → (P, C).
+
+        Inference only: without a backward, ``grid_sample``'s fused corner computation beats
+        :mod:`spartn.nerf.trilinear` (volume rendering 9.7 vs 6.8 frames/s, bake 4.3 vs 5.6 s on demo 0).
+        """
+        out = F.grid_sample(grid, g.reshape(1, 1, 1, -1, 3), mode="bilinear", padding_mode="border",
+                            align_corners=True)
+        return out.reshape(grid.shape[1], -1).T
 
     def render_rays(self, rays: RayBundle, jitter: torch.Tensor | None = None):
         """Render rays: rgb (R, 3) in [0, 1], depth (R,) expected camera depth in metres (the background

@@ -88,9 +88,12 @@ class _Gather(torch.autograd.Function):
                 grid.grad = torch.zeros_like(grid)
             jobs.extend(col for table in _tables(grid.grad) for col in table.unbind(1))
         grad_out = grad_out.T.contiguous()  # (C_total, P)
+        # The products here, on the calling thread: an ATen op that goes parallel on a pool thread starts a
+        # second OpenMP team, whose spinning threads then halved the speed of everything after the fit.
+        vals = [(w * grad_out[k, :, None]).reshape(-1) for k in range(len(jobs))]
 
         def scatter(k: int) -> None:  # one channel: a serial 1-D index_add_, deterministic at any thread count
-            jobs[k].index_add_(0, flat, (w * grad_out[k, :, None]).reshape(-1))
+            jobs[k].index_add_(0, flat, vals[k])
 
         # index_add_ is single-threaded on CPU; channels are independent, so spread them over the torch threads.
         n = min(torch.get_num_threads(), len(jobs)) if idx.device.type == "cpu" else 1
