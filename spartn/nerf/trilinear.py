@@ -59,16 +59,15 @@ def _forward(grids, idx: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
     return cols[0] if len(cols) == 1 else torch.cat(cols, dim=1)
 
 
-_POOL: tuple[int, ThreadPoolExecutor] | None = None
+_POOLS: dict[tuple[int, int], ThreadPoolExecutor] = {}
 
 
-def _scatter_pool() -> ThreadPoolExecutor:
-    """A process-wide thread pool (rebuilt in a forked child, whose copy has no threads)."""
-    global _POOL
-    if _POOL is None or _POOL[0] != os.getpid():
-        _POOL = (os.getpid(), ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1),
-                                                 thread_name_prefix="spartn-scatter"))
-    return _POOL[1]
+def _scatter_pool(threads: int) -> ThreadPoolExecutor:
+    """A process-wide pool of ``threads`` threads (rebuilt in a forked child, whose copy has no threads)."""
+    key = (os.getpid(), threads)
+    if key not in _POOLS:
+        _POOLS[key] = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="spartn-scatter")
+    return _POOLS[key]
 
 
 class _Gather(torch.autograd.Function):
@@ -98,7 +97,7 @@ class _Gather(torch.autograd.Function):
         # index_add_ is single-threaded on CPU; channels are independent, so spread them over the torch threads.
         n = min(torch.get_num_threads(), len(jobs)) if idx.device.type == "cpu" else 1
         if n > 1:
-            list(_scatter_pool().map(scatter, range(len(jobs))))
+            list(_scatter_pool(n).map(scatter, range(len(jobs))))
         else:
             for k in range(len(jobs)):
                 scatter(k)
