@@ -77,8 +77,9 @@ class ExpertPolicy:
         return self.expert.act(self.scene)
 
 
-def make_policy(policy):
-    """``"expert"`` / ``"random"`` / a checkpoint path → a policy object; objects pass through unchanged."""
+def make_policy(policy, threads: int | None = 1):
+    """``"expert"`` / ``"random"`` / a checkpoint path → a policy object; objects pass through unchanged.
+    ``threads``: torch threads a loaded checkpoint sets (:meth:`spartn.policy.Policy.load`; None leaves them)."""
     if not isinstance(policy, str | Path):
         return policy
     if str(policy) == "expert":
@@ -90,7 +91,7 @@ def make_policy(policy):
         raise FileNotFoundError(2, "no such policy checkpoint", str(path))
     from spartn.policy import Policy  # lazy: the policy stage comes after sim/eval in Algorithm 1
 
-    return Policy.load(str(path))
+    return Policy.load(str(path), threads=threads)
 
 
 def _reset_policy(policy, seed: int) -> None:
@@ -224,21 +225,25 @@ def evaluate(policy, objects, trials: int, seed: int, out_dir, videos: int = 0, 
         else resolve_objects(objects)
     cfg = config or SceneConfig()
     steps_cap = int(max_steps or cfg.max_steps)
+    policy_spec = policy if isinstance(policy, str | Path) else None
+    pooled = workers > 1 and policy_spec is not None
+    # Load the policy here even when workers will load their own: a missing or unreadable checkpoint then
+    # fails as one error before any output exists (inside a pool's initializer it was a BrokenProcessPool).
+    resolved = make_policy(policy, threads=None if pooled else 1)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     jobs = []
     for obj in objs:
         for t in range(trials):
             jobs.append((obj.to_dict(), t, trial_seed(seed, obj.name, t), len(jobs) < videos, steps_cap))
-    policy_spec = policy if isinstance(policy, str | Path) else None
     results = []
     with progress_bar(quiet) as bar:
         task = bar.add_task("eval", total=len(jobs))
-        if workers <= 1 or policy_spec is None:
+        if not pooled:
             from spartn.sim.scene import GraspScene
 
             _WORKER["scene"] = GraspScene(cfg)
-            _WORKER["policy"] = make_policy(policy)
+            _WORKER["policy"] = resolved
             try:
                 for job in jobs:
                     results.append(_run_trial(job))

@@ -54,3 +54,19 @@ def test_rollout_episode_records_expert_relabels():
         rec = rollout_episode(scene, RandomPolicy(3), max_steps=5, expert=Expert())
         assert rec.steps <= 5 and rec.expert_actions.shape == (rec.steps, 7)
         assert np.all(np.abs(rec.expert_actions) <= 1.0)
+
+
+def test_unreadable_checkpoint_is_one_error_before_any_output_even_with_workers(tmp_path):
+    import subprocess
+    import sys
+
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"not a checkpoint")
+    out = tmp_path / "eval"
+    proc = subprocess.run([sys.executable, "-m", "spartn.cli", "eval", "--policy", str(junk), "--objects",
+                           "heldout-ood", "--trials", "1", "--workers", "2", "--out", str(out)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    assert "junk.pt: not a readable checkpoint" in proc.stderr
+    assert "Traceback" not in proc.stderr and "BrokenProcessPool" not in proc.stderr
+    assert not out.exists()
