@@ -140,20 +140,14 @@ class Field(torch.nn.Module):
         return contract((x_world - self.centre) / self.half_extent)
 
     # ------------------------------------------------------------------------------------------ the field
-    def corners(self, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Trilinear corner nodes and weights (:func:`spartn.nerf.trilinear.corners`) of contracted points y (P, 3)."""
-        return trilinear.corners(y / EXTENT, self.resolution)
-
-    def sigma(self, y: torch.Tensor, corners=None) -> torch.Tensor:
+    def sigma(self, y: torch.Tensor) -> torch.Tensor:
         """Density (P,) at contracted points y (P, 3), per unit contracted length × :data:`DENSITY_UNIT`.
-        ``corners``: y's :meth:`corners`, when already computed."""
-        idx, w = self.corners(y) if corners is None else corners
-        return F.softplus(trilinear.gather(self.density, idx, w)[:, 0] + self.shift)
+        For rendering (:meth:`_grid`); training looks both grids up at once in :meth:`composite`."""
+        return F.softplus(self._grid(self.density, y / EXTENT)[:, 0] + self.shift)
 
-    def rgb(self, y: torch.Tensor, viewdirs: torch.Tensor, corners=None) -> torch.Tensor:
+    def rgb(self, y: torch.Tensor, viewdirs: torch.Tensor) -> torch.Tensor:
         """Colour (P, 3) in [0, 1] at contracted points y (P, 3) seen along unit directions (P, 3)."""
-        idx, w = self.corners(y) if corners is None else corners
-        return self._color(trilinear.gather(self.features, idx, w), viewdirs)
+        return self._color(self._grid(self.features, y / EXTENT), viewdirs)
 
     def _color(self, f: torch.Tensor, viewdirs: torch.Tensor) -> torch.Tensor:
         """Colour features (P, C) → RGB (P, 3) in [0, 1]."""
@@ -207,7 +201,8 @@ class Field(torch.nn.Module):
         if len(occ):
             # One lookup of both grids at the occupied samples: while training, colour carries weight at
             # nearly all of them (99.8 % above 1e-4), and one pass shares the corners and the scatter.
-            out = trilinear.gather((self.density, self.features), *self.corners(y_flat.index_select(0, occ)))
+            corners = trilinear.corners(y_flat.index_select(0, occ) / EXTENT, self.resolution)
+            out = trilinear.gather((self.density, self.features), *corners)
             sigma = sigma.index_put((occ,), F.softplus(out[:, 0] + self.shift))
             rows = occ // n_samples
             c = self._color(out[:, 1:], viewdirs.index_select(0, rows))
