@@ -340,7 +340,8 @@ def audit_nerf(
     for r in report["fields"]:
         typer.echo(f"{r['demo']}: held-out PSNR {fmt(r.get('psnr_heldout'))} SSIM {fmt(r.get('ssim_heldout'))}, "
                    f"perturbed PSNR {fmt(r.get('psnr_perturbed'))} SSIM {fmt(r.get('ssim_perturbed'))} "
-                   f"(without far-plane pixels {fmt(r.get('psnr_perturbed_near'))})"
+                   f"(observed pixels only {fmt(r.get('psnr_perturbed_observed'))}, "
+                   f"without far-plane pixels {fmt(r.get('psnr_perturbed_near'))})"
                    + ("  FLAGGED" if r["flagged"] else ""))
     typer.echo(f"mean: held-out {fmt(report['psnr_heldout_mean'])} dB, perturbed {fmt(report['psnr_perturbed_mean'])}"
                f" dB; {len(report['flagged'])} flagged below {floor} dB; wrote {nerfs / 'audit.json'}")

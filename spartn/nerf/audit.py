@@ -7,6 +7,11 @@ Two numbers per field, gripper region excluded (mask M):
       β = 3 mm in sim) of the training poses, ``T_world_camtilde = T_world_ee @ ε @ T_ee_cam``, against the
       simulator's oracle render of the same static scene at the same pose (robot hidden).
 Fields whose perturbed (else held-out) PSNR is below a floor are flagged so augmentation can skip or warn.
+
+A perturbed view also shows surfaces that no training view saw (rotated in past the image border, or hidden by
+the gripper in every training view). No field can know them, so the audit splits the score: with the oracle's
+depth, :func:`observed_pixels` finds the pixels whose surface point some training view saw, unmasked and
+unoccluded, and ``psnr_perturbed_observed`` scores only those (``unobserved_fraction`` is the rest).
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from spartn.geometry import sample_noise
 from spartn.nerf.demo import field_path, fit_demo
 from spartn.nerf.field import Field, FieldConfig
 from spartn.nerf.metrics import psnr, ssim
+from spartn.nerf.rays import pixel_directions
 from spartn.nerf.render import render
 
 PSNR_FLOOR = 25.0
@@ -54,6 +60,45 @@ def oracle_renderer(demo, camera):
     return scene.render_wrist, scene.close
 
 
+def observed_pixels(T_world_target, depth_target, T_world_src, depth_src, K, mask=None,
+                    rel_tol: float = 0.02, abs_tol: float = 0.005) -> np.ndarray:
+    """(B, H, W) bool: target pixels whose surface point some source view saw.
+
+    Each target pixel is back-projected at its true depth (``depth_target``, camera z-depth, e.g. the
+    simulator's depth buffer) and projected into every source view; it counts as observed if it lands inside
+    a source image, outside ``mask`` (H, W) there (the gripper, never trained on), and the source's true depth
+    at that pixel agrees with the point's (within ``rel_tol`` · z + ``abs_tol``: not occluded there).
+
+    Args:
+        T_world_target: (B, 4, 4) target camera poses; depth_target: (B, H, W).
+        T_world_src: (J, 4, 4) source (training) camera poses; depth_src: (J, H, W).
+        K: (3, 3) intrinsics shared by all views.
+    """
+    from spartn.geometry import invert
+
+    T_t = np.asarray(T_world_target, dtype=np.float64).reshape(-1, 4, 4)
+    T_s = np.asarray(T_world_src, dtype=np.float64).reshape(-1, 4, 4)
+    depth_target = np.asarray(depth_target, dtype=np.float64).reshape(len(T_t), *np.shape(depth_target)[-2:])
+    depth_src = np.asarray(depth_src, dtype=np.float64).reshape(len(T_s), *np.shape(depth_src)[-2:])
+    H, W = depth_target.shape[1:]
+    K = np.asarray(K, dtype=np.float64)
+    blocked = np.zeros((H, W), bool) if mask is None else np.asarray(mask, bool)
+    x_cam = pixel_directions(K, H, W)[None] * depth_target[..., None]  # (B, H, W, 3)
+    x_world = np.einsum("bij,bhwj->bhwi", T_t[:, :3, :3], x_cam) + T_t[:, None, None, :3, 3]
+    seen = np.zeros((len(T_t), H, W), bool)
+    for T_src_world, d_src in zip(invert(T_s), depth_src, strict=True):  # the ~10-20 training views
+        p = x_world @ T_src_world[:3, :3].T + T_src_world[:3, 3]
+        z = p[..., 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = K[0, 0] * p[..., 0] / z + K[0, 2]
+            v = K[1, 1] * p[..., 1] / z + K[1, 2]
+        inside = (z > 1e-6) & (u >= 0) & (u < W) & (v >= 0) & (v < H)
+        ui = np.clip(np.nan_to_num(u), 0, W - 1).astype(int)
+        vi = np.clip(np.nan_to_num(v), 0, H - 1).astype(int)
+        seen |= inside & ~blocked[vi, ui] & (np.abs(d_src[vi, ui] - z) <= rel_tol * z + abs_tol)
+    return seen
+
+
 def _oracle_far(demo) -> float:
     """The simulator camera's far plane (metres) the demo was rendered with (the benchmark's default: 2 m)."""
     attrs = demo.attrs.get("scene")
@@ -83,9 +128,14 @@ def audit_field(field: Field, demo, camera, gripper_mask, alpha: float = 0.2, be
         o, o_depth = oracle(T)
         out["psnr_perturbed"] = psnr(r, o, gripper_mask)
         out["ssim_perturbed"] = ssim(r, o, gripper_mask)
-        # The renderer clips at the far plane by camera z-depth, which changes when the camera rotates:
-        # floor that every training view clipped (white) can appear in a perturbed view. No static field
-        # can know it, so also report the score without pixels whose oracle depth is within 10% of far.
+        T_train = demo.T_world_cam(camera)[train]
+        seen = observed_pixels(T, o_depth, T_train, oracle(T_train)[1], camera.K, gripper_mask)
+        unseen = np.asarray(gripper_mask, bool)[None] | ~seen
+        out["psnr_perturbed_observed"] = psnr(r, o, unseen) if not unseen.all() else None
+        out["unobserved_fraction"] = float(np.mean(~seen[:, ~np.asarray(gripper_mask, bool)]))
+        # Pixels at the far plane: past the floor, or (datasets collected with the old 2 m far plane) floor
+        # clipped by camera z-depth, which changes when the camera rotates, so that floor every training view
+        # clipped (white) can appear in a perturbed view. Also reported without them.
         clipped = o_depth >= 0.9 * _oracle_far(demo)
         far_px = np.asarray(gripper_mask, bool)[None] | clipped
         out["psnr_perturbed_near"] = psnr(r, o, far_px)
@@ -143,6 +193,8 @@ def audit_fields(dataset_path, nerfs_dir, demos: list[int] | None = None, alpha:
         "psnr_perturbed_mean": _mean(rows, "psnr_perturbed"),
         "ssim_perturbed_mean": _mean(rows, "ssim_perturbed"),
         "psnr_perturbed_near_mean": _mean(rows, "psnr_perturbed_near"),
+        "psnr_perturbed_observed_mean": _mean(rows, "psnr_perturbed_observed"),
+        "unobserved_fraction_mean": _mean(rows, "unobserved_fraction"),
         "psnr_floor": psnr_floor,
         "alpha": alpha,
         "beta": beta,
@@ -222,6 +274,8 @@ def bench_nerf(n_demos: int = 10, data=None, config: FieldConfig | None = None, 
             "ssim_perturbed_mean": _mean(rows, "ssim_perturbed"),
             "psnr_perturbed_near_mean": _mean(rows, "psnr_perturbed_near"),
             "far_pixel_fraction_mean": _mean(rows, "far_pixel_fraction"),
+            "psnr_perturbed_observed_mean": _mean(rows, "psnr_perturbed_observed"),
+            "unobserved_fraction_mean": _mean(rows, "unobserved_fraction"),
             "psnr_perturbed_splat_mean": _mean(rows, "psnr_perturbed_splat"),
             "ssim_perturbed_splat_mean": _mean(rows, "ssim_perturbed_splat"),
             "splat_hole_fraction_mean": _mean(rows, "splat_hole_fraction"),

@@ -39,8 +39,8 @@ from spartn.sim.objects import ObjectSpec, object_geometry
 IK_TOLERANCE_POS = 1e-3
 IK_TOLERANCE_ROT = 5e-3
 
-#: Table top at z = 0; the floor 25 cm below it (never coplanar, so TinyRenderer cannot z-fight them), close
-#: enough that views past the table edge see textured floor rather than the void beyond the far plane.
+#: Table top at z = 0; the floor 25 cm below it (never coplanar, so TinyRenderer cannot z-fight them), so views
+#: past the table edge see textured floor rather than the renderer's white void.
 TABLE_TOP_Z = 0.0
 TABLE_SIZE = (1.4, 1.4, 0.05)
 TABLE_CENTER_XY = (0.45, 0.0)
@@ -81,7 +81,12 @@ class SceneConfig:
     width: int = 96
     fov: float = 90.0  # vertical field of view, degrees
     near: float = 0.035
-    far: float = 2.0
+    #: Beyond the floor's farthest corner (the 8 m floor around the robot), so no view is cut off by the far
+    #: plane. A far plane clips by camera z-depth, and z-depth changes when the camera rotates: at 2 m, floor
+    #: that every training view clipped (white) showed up in SPARTN's rotated views, which no static radiance
+    #: field can reproduce (0.5–4 % of the pixels of the worst demos' perturbed views). Past the floor is the
+    #: renderer's constant white background, the same from every viewpoint.
+    far: float = 10.0
     T_ee_cam: list = field(default_factory=lambda: _default_T_ee_cam().tolist())
     action_scale: list = field(default_factory=lambda: DEFAULT_ACTION_SCALE.tolist())
     max_steps: int = 40

@@ -19,3 +19,6 @@ def test_bench_nerf_reports_both_renderers(tmp_path):
     # The point renderer reproduces the field it baked: its score against the oracle tracks the volume render's.
     assert abs(r["psnr_perturbed_splat_mean"] - r["psnr_perturbed_mean"]) < 1.5
     assert 0.0 <= r["splat_hole_fraction_mean"] < 0.25
+    # Perturbed views rotate some surface in that no training view saw; the field is worst there.
+    assert 0.0 < r["unobserved_fraction_mean"] < 0.3
+    assert r["psnr_perturbed_observed_mean"] > r["psnr_perturbed_mean"]
