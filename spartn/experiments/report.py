@@ -60,8 +60,10 @@ def action_error_table(out: Path, methods, seeds, data: Path, policy_dir) -> dic
     """``{method: mean over seeds of spartn.policy.offline.action_errors}`` on ``data`` (cached per policy).
 
     Each policy's numbers are cached in ``eval/<method>/seed_<s>/action_error.json`` next to its evaluations,
-    keyed on the checkpoint's mtime and the data file, so re-making a report costs nothing.
+    keyed on the checkpoint's content and the data file's name, size and mtime, so re-making a report costs
+    nothing, also after the run folder was moved.
     """
+    from spartn.experiments.runner import file_digest, marked_checkpoint
     from spartn.policy import Policy
     from spartn.policy.offline import action_errors
 
@@ -72,9 +74,9 @@ def action_error_table(out: Path, methods, seeds, data: Path, policy_dir) -> dic
             done = policy_dir(m, seed) / "done.json"
             if not done.exists():
                 continue
-            ckpt = json.loads(done.read_text())["checkpoint"]
-            key = {"checkpoint": ckpt, "mtime": os.path.getmtime(ckpt), "data": str(data),
-                   "data_mtime": os.path.getmtime(data)}
+            ckpt = marked_checkpoint(done.parent)
+            key = {"checkpoint_sha256": file_digest(ckpt), "data": Path(data).name,
+                   "data_size": os.path.getsize(data), "data_mtime": os.path.getmtime(data)}
             cache = out / "eval" / m.name / f"seed_{seed}" / "action_error.json"
             if cache.exists() and (c := json.loads(cache.read_text())).get("key") == key:
                 rows.append(c["errors"])

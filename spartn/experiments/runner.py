@@ -60,17 +60,24 @@ def _digest(obj) -> str:
 
 
 class Cache:
-    """``done.json`` markers keyed by a settings hash; ``force`` names stages to redo."""
+    """``done.json`` markers keyed by a settings hash; ``force`` names stages to redo.
+
+    Keys hold no absolute paths (run-folder paths are relative to the run, checkpoints are identified by
+    content), and a marker names its checkpoint relative to its own folder, so a run folder that was moved or
+    copied resumes from its caches. ``legacy`` keys are the format of older runs, accepted so that they stay
+    cached where they are.
+    """
 
     def __init__(self, root: Path, force=()):
         self.root, self.force = root, set(force)
 
-    def done(self, stage: str, unit: Path, key) -> dict | None:
-        marker = unit / "done.json"
+    def done(self, stage: str, unit: Path, key, legacy=None) -> dict | None:
+        marker = Path(unit) / "done.json"
         if stage in self.force or not marker.exists():
             return None
         info = json.loads(marker.read_text())
-        return info if info.get("key") == _digest(key) else None
+        ok = info.get("key") == _digest(key) or (legacy is not None and info.get("key") == _digest(legacy))
+        return info if ok else None
 
     @staticmethod
     def mark(unit: Path, key, info: dict) -> dict:
@@ -80,6 +87,21 @@ class Cache:
         tmp.write_text(json.dumps({"key": _digest(key), **info}, indent=2, default=str))
         os.replace(tmp, unit / "done.json")
         return info
+
+
+def marked_checkpoint(unit: Path) -> str:
+    """The checkpoint a policy folder's ``done.json`` names, as a path: markers store it relative to the folder
+    (older runs stored an absolute path, which ``unit / path`` leaves as it is)."""
+    return str(Path(unit) / json.loads((Path(unit) / "done.json").read_text())["checkpoint"])
+
+
+def file_digest(path) -> str:
+    """sha256 of a file's bytes (a checkpoint's identity in cache keys, whatever its path or mtime)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def _augment_key(aug_cfg: dict, synth: str) -> dict:
@@ -110,7 +132,7 @@ def _train_job(job: dict) -> str:
     job = dict(job)
     unit, key = job.pop("_unit"), job.pop("_key")
     ckpt = str(train(TrainConfig(**job)))
-    Cache.mark(unit, key, {"checkpoint": ckpt})
+    Cache.mark(unit, key, {"checkpoint": os.path.relpath(ckpt, unit)})
     return ckpt
 
 
@@ -121,7 +143,7 @@ def _dagger_job(job: dict) -> str:
     job = dict(job)
     unit, key = job.pop("_unit"), job.pop("_key")
     summary = dagger(DaggerConfig(**job))
-    Cache.mark(unit, key, {"checkpoint": summary["checkpoint"], "rounds": summary["rounds"]})
+    Cache.mark(unit, key, {"checkpoint": os.path.relpath(summary["checkpoint"], unit), "rounds": summary["rounds"]})
     return summary["checkpoint"]
 
 
@@ -324,8 +346,11 @@ def run_experiment(
                     "image_aug": m.image_aug,
                     "quiet": True,
                 }
-                key = {"job": job, "collect": col, "augment": _augment_key(aug_cfg, m.synthesizer) if aug else None}
-                if cache.done("train", policy_dir(m, seed), key) is None:
+                aug_key = _augment_key(aug_cfg, m.synthesizer) if aug else None
+                paths = {k: os.path.relpath(job[k], out) if job[k] else None for k in ("data", "aug", "out")}
+                key = {"job": {**job, **paths}, "collect": col, "augment": aug_key}
+                legacy = {"job": job, "collect": col, "augment": aug_key}
+                if cache.done("train", policy_dir(m, seed), key, legacy) is None:
                     jobs.append({**job, "threads": threads, "_unit": str(policy_dir(m, seed)), "_key": key})
         _log(quiet, f"train: {len(jobs)} BC policies ({tr['encoder']}, {tr['steps']} steps)")
         map_jobs(_train_job, jobs, workers=workers, ray_address=ray_address, desc="train", quiet=quiet)
@@ -348,7 +373,7 @@ def run_experiment(
             return None
         # Round 0 of DAgger is the plain BC policy of the same seed when this run trained one.
         bc = policy_dir(parse_method("bc"), seed) / "done.json"
-        init = json.loads(bc.read_text())["checkpoint"] if bc.exists() else None
+        init = marked_checkpoint(bc.parent) if bc.exists() else None
         return {
             "_unit": str(unit),
             "_key": key,
@@ -381,7 +406,7 @@ def run_experiment(
             for m in methods:
                 for seed in seeds:
                     unit = out / "eval" / m.name / f"seed_{seed}" / set_name
-                    ckpt = json.loads((policy_dir(m, seed) / "done.json").read_text())["checkpoint"]
+                    ckpt = marked_checkpoint(policy_dir(m, seed))
                     job = {
                         "checkpoint": ckpt,
                         "objects": objects,
@@ -390,8 +415,10 @@ def run_experiment(
                         "out": str(unit),
                         "videos": int(ev.get("videos", 0)) if seed == seeds[0] else 0,
                     }
-                    key = {"job": job, "train": tr, "mtime": os.path.getmtime(ckpt)}
-                    if cache.done("eval", unit, key) is None:
+                    rel = {"checkpoint": os.path.relpath(ckpt, out), "out": os.path.relpath(unit, out)}
+                    key = {"job": {**job, **rel}, "train": tr, "checkpoint_sha256": file_digest(ckpt)}
+                    legacy = {"job": job, "train": tr, "mtime": os.path.getmtime(ckpt)}
+                    if cache.done("eval", unit, key, legacy) is None:
                         jobs.append({**job, "_unit": str(unit), "_key": key})
         _log(quiet, f"eval: {len(jobs)} policy × set evaluations, {ev['trials']} trials per object")
         results = map_jobs(_eval_job, jobs, workers=workers, ray_address=ray_address, desc="eval", quiet=quiet,

@@ -60,6 +60,9 @@ def test_cache_skips_only_matching_settings(tmp_path):
     assert cache.done("train", unit, {"a": 1})["checkpoint"] == "x"
     assert cache.done("train", unit, {"a": 2}) is None
     assert Cache(tmp_path, force=["train"]).done("train", unit, {"a": 1}) is None
+    # A marker written under an older key format still counts when the caller names that format.
+    assert cache.done("train", unit, {"a": 2}, legacy={"a": 1})["checkpoint"] == "x"
+    assert cache.done("train", unit, {"a": 2}, legacy={"a": 3}) is None
 
 
 def test_aggregate_mean_and_standard_error(tmp_path):

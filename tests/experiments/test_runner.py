@@ -83,6 +83,18 @@ def test_quick_pipeline_end_to_end_and_resume(tmp_path):
     assert marker.stat().st_mtime_ns == after_kill
     assert (out / "policies" / "ha" / "seed_0" / "done.json").exists()
 
+    # A moved run folder resumes from its caches: no key or marker holds an absolute path.
+    moved = tmp_path / "moved" / "run"
+    moved.parent.mkdir()
+    out.rename(moved)
+    markers = sorted(moved.rglob("done.json"))
+    stamps = [p.stat().st_mtime_ns for p in markers]
+    final = json.loads((moved / "results.json").read_text())["methods"]
+    again = run_experiment("quick", moved, overrides=changed, quiet=True)
+    assert again["methods"] == final
+    assert [p.stat().st_mtime_ns for p in markers] == stamps
+    assert sorted(moved.rglob("done.json")) == markers
+
 
 def test_augment_cache_key_follows_the_pivot_only_where_it_matters():
     from spartn.experiments.runner import _augment_key
