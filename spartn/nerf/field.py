@@ -51,8 +51,10 @@ class FieldConfig:
     lr_density: float = 0.1
     lr_color: float = 0.1
     lr_decay: float = 0.1  # learning rates fall exponentially to this fraction by the last step
-    tv_density: float = 1e-3
-    tv_color: float = 1e-4
+    #: Total variation on both grids. With ~10 views per demo, the stronger prior generalises better: on demos
+    #: 0, 1, 7 (docs/nerf.md) 3e-3 / 3e-3 gave +0.8 dB held-out and +0.3 dB perturbed PSNR over 1e-3 / 1e-4.
+    tv_density: float = 3e-3
+    tv_color: float = 3e-3
     tv_every: int = 4
     tv_until: float = 0.8  # fraction of steps after which TV is switched off (fine detail last)
     alpha_init: float = 0.01

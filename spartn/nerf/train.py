@@ -80,19 +80,26 @@ def _psnr_of(mses: list[torch.Tensor]) -> float:
 
 
 @torch.no_grad()
-def add_tv_grad_(grid: torch.Tensor, weight: float) -> None:
+def add_tv_grad_(grid: torch.Tensor, weight: float, buf: torch.Tensor | None = None) -> None:
     """Add ∂/∂x of ``weight · Σ_axis mean((x_{i+1} − x_i)²)`` (total variation, DVGO) to ``grid.grad`` in place.
 
-    Written by hand: autograd over the whole (1, C, D, H, W) grid costs several times more on CPU.
+    Written by hand: autograd over the whole (1, C, D, H, W) grid costs several times more on CPU. ``buf``, a
+    flat float tensor of at least ``grid.numel()`` elements reused across calls, holds the differences: a fresh
+    grid-sized temporary per axis costs page faults, and the scaled adds need no extra pass (a 192³ colour grid:
+    75 instead of 179 ms per call).
     """
     if grid.grad is None:
         grid.grad = torch.zeros_like(grid)
+    if buf is None or buf.numel() < grid.numel():
+        buf = grid.new_empty(grid.numel())
     for dim in (2, 3, 4):
         n = grid.shape[dim]
-        d = grid.narrow(dim, 1, n - 1) - grid.narrow(dim, 0, n - 1)
-        d.mul_(2.0 * weight / d.numel())
-        grid.grad.narrow(dim, 1, n - 1).add_(d)
-        grid.grad.narrow(dim, 0, n - 1).sub_(d)
+        hi, lo = grid.narrow(dim, 1, n - 1), grid.narrow(dim, 0, n - 1)
+        d = buf[: hi.numel()].view(hi.shape)
+        torch.sub(hi, lo, out=d)
+        c = 2.0 * weight / d.numel()
+        grid.grad.narrow(dim, 1, n - 1).add_(d, alpha=c)
+        grid.grad.narrow(dim, 0, n - 1).sub_(d, alpha=c)
 
 
 def _resolution_at(config: FieldConfig, step: int) -> int:
@@ -173,6 +180,7 @@ def fit(images, T_nerf_cam, K, mask=None, config: FieldConfig | None = None, dev
 
     field.train()
     opt = _optimizer(field, config, 1.0)
+    tv_buf = torch.empty(0, device=dev)
     mse_hist: list[torch.Tensor] = []
     steps_done = 0
     bar = progress_bar(quiet, "psnr", transient=True)
@@ -204,9 +212,11 @@ def fit(images, T_nerf_cam, K, mask=None, config: FieldConfig | None = None, dev
         opt.zero_grad(set_to_none=False)  # keep the grid-sized buffers: fresh ones cost page faults per step
         loss.backward()
         if step % config.tv_every == 0 and step < config.tv_until * config.steps:
-            add_tv_grad_(field.density, config.tv_density * config.tv_every)
+            if tv_buf.numel() < field.features.numel():
+                tv_buf = field.features.new_empty(max(field.features.numel(), field.density.numel()))
+            add_tv_grad_(field.density, config.tv_density * config.tv_every, tv_buf)
             if config.tv_color > 0:
-                add_tv_grad_(field.features, config.tv_color * config.tv_every)
+                add_tv_grad_(field.features, config.tv_color * config.tv_every, tv_buf)
         opt.step()
         mse_hist.append(mse.detach())
         steps_done = step + 1

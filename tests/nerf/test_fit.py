@@ -91,3 +91,19 @@ def test_bad_inputs_raise(tiny_scene):
         fit(views.images, views.T_world_cam[:3], views.K, views.mask, tiny_config(steps=1))
     with pytest.raises(ValueError, match="mask"):
         fit(views.images, views.T_world_cam, views.K, np.ones((4, 4), bool), tiny_config(steps=1))
+
+
+def test_tv_gradient_matches_autograd():
+    """The hand-written TV gradient (reused buffer or not) equals autograd's of Σ_axis mean(Δx²)."""
+    from spartn.nerf.train import add_tv_grad_
+
+    torch.manual_seed(0)
+    x = torch.randn(1, 3, 5, 6, 7, dtype=torch.float64)
+    ref = x.clone().requires_grad_(True)
+    tv = sum(torch.diff(ref, dim=d).square().mean() for d in (2, 3, 4))
+    (0.7 * tv).backward()
+    for buf in (None, torch.full((2 * x.numel(),), float("nan"), dtype=torch.float64)):
+        g = torch.nn.Parameter(x.clone())
+        g.grad = torch.ones_like(g)  # accumulates into what is there
+        add_tv_grad_(g, 0.7, buf)
+        torch.testing.assert_close(g.grad - 1.0, ref.grad)
