@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from spartn.geometry import sample_noise
+from spartn.geometry import invert, sample_noise
 from spartn.nerf.demo import field_path, fit_demo
 from spartn.nerf.field import Field, FieldConfig
 from spartn.nerf.metrics import psnr, ssim
@@ -74,8 +74,6 @@ def observed_pixels(T_world_target, depth_target, T_world_src, depth_src, K, mas
         T_world_src: (J, 4, 4) source (training) camera poses; depth_src: (J, H, W).
         K: (3, 3) intrinsics shared by all views.
     """
-    from spartn.geometry import invert
-
     T_t = np.asarray(T_world_target, dtype=np.float64).reshape(-1, 4, 4)
     T_s = np.asarray(T_world_src, dtype=np.float64).reshape(-1, 4, 4)
     depth_target = np.asarray(depth_target, dtype=np.float64).reshape(len(T_t), *np.shape(depth_target)[-2:])
@@ -100,7 +98,8 @@ def observed_pixels(T_world_target, depth_target, T_world_src, depth_src, K, mas
 
 
 def _oracle_far(demo) -> float:
-    """The simulator camera's far plane (metres) the demo was rendered with (the benchmark's default: 2 m)."""
+    """The simulator camera's far plane (metres) the demo was rendered with (10 m now; 2 m before, and for a
+    scene config that does not say)."""
     attrs = demo.attrs.get("scene")
     attrs = json.loads(attrs) if isinstance(attrs, str) else (attrs or {})
     return float((attrs.get("config") or {}).get("far", 2.0))
