@@ -398,7 +398,7 @@ def run_experiment(
     def eval_stage():
         from spartn.sim.objects import resolve_objects
 
-        jobs = []
+        jobs, digests = [], {}
         for set_name in ev["sets"]:
             limit = int(ev.get("max_objects", 0))
             # A limited set is the first `limit` objects (fixed order): every method sees the same ones.
@@ -415,8 +415,10 @@ def run_experiment(
                         "out": str(unit),
                         "videos": int(ev.get("videos", 0)) if seed == seeds[0] else 0,
                     }
+                    if ckpt not in digests:  # one hash per checkpoint, however many sets evaluate it
+                        digests[ckpt] = file_digest(ckpt)
                     rel = {"checkpoint": os.path.relpath(ckpt, out), "out": os.path.relpath(unit, out)}
-                    key = {"job": {**job, **rel}, "train": tr, "checkpoint_sha256": file_digest(ckpt)}
+                    key = {"job": {**job, **rel}, "train": tr, "checkpoint_sha256": digests[ckpt]}
                     legacy = {"job": job, "train": tr, "mtime": os.path.getmtime(ckpt)}
                     if cache.done("eval", unit, key, legacy) is None:
                         jobs.append({**job, "_unit": str(unit), "_key": key})

@@ -127,16 +127,17 @@ def audit_field(field: Field, demo, camera, gripper_mask, alpha: float = 0.2, be
         o, o_depth = oracle(T)
         out["psnr_perturbed"] = psnr(r, o, gripper_mask)
         out["ssim_perturbed"] = ssim(r, o, gripper_mask)
+        M = np.asarray(gripper_mask, bool)
         T_train = demo.T_world_cam(camera)[train]
-        seen = observed_pixels(T, o_depth, T_train, oracle(T_train)[1], camera.K, gripper_mask)
-        unseen = np.asarray(gripper_mask, bool)[None] | ~seen
+        seen = observed_pixels(T, o_depth, T_train, oracle(T_train)[1], camera.K, M)
+        unseen = M[None] | ~seen
         out["psnr_perturbed_observed"] = psnr(r, o, unseen) if not unseen.all() else None
-        out["unobserved_fraction"] = float(np.mean(~seen[:, ~np.asarray(gripper_mask, bool)]))
+        out["unobserved_fraction"] = float(np.mean(~seen[:, ~M]))
         # Pixels at the far plane: past the floor, or (datasets collected with the old 2 m far plane) floor
         # clipped by camera z-depth, which changes when the camera rotates, so that floor every training view
         # clipped (white) can appear in a perturbed view. Also reported without them.
         clipped = o_depth >= 0.9 * _oracle_far(demo)
-        far_px = np.asarray(gripper_mask, bool)[None] | clipped
+        far_px = M[None] | clipped
         out["psnr_perturbed_near"] = psnr(r, o, far_px)
         out["far_pixel_fraction"] = float(np.mean(clipped))
         if baked is not None:
@@ -145,7 +146,7 @@ def audit_field(field: Field, demo, camera, gripper_mask, alpha: float = 0.2, be
             s, holes = render_splat(field, baked, T, camera.K, H, W)
             out["psnr_perturbed_splat"] = psnr(s, o, gripper_mask)
             out["ssim_perturbed_splat"] = ssim(s, o, gripper_mask)
-            out["splat_hole_fraction"] = float(holes[:, ~np.asarray(gripper_mask, bool)].mean())
+            out["splat_hole_fraction"] = float(holes[:, ~M].mean())
     return out
 
 

@@ -212,8 +212,8 @@ def fit(images, T_nerf_cam, K, mask=None, config: FieldConfig | None = None, dev
         opt.zero_grad(set_to_none=False)  # keep the grid-sized buffers: fresh ones cost page faults per step
         loss.backward()
         if step % config.tv_every == 0 and step < config.tv_until * config.steps:
-            if tv_buf.numel() < field.features.numel():
-                tv_buf = field.features.new_empty(max(field.features.numel(), field.density.numel()))
+            if tv_buf.numel() < field.features.numel():  # the larger grid (C ≥ 3 channels); grows on upsampling
+                tv_buf = field.features.new_empty(field.features.numel())
             add_tv_grad_(field.density, config.tv_density * config.tv_every, tv_buf)
             if config.tv_color > 0:
                 add_tv_grad_(field.features, config.tv_color * config.tv_every, tv_buf)
