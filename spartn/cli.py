@@ -139,14 +139,19 @@ def collect(
     depth: Annotated[bool, typer.Option("--depth/--no-depth", help="Also store depth images.")] = False,
     image_size: Annotated[int, typer.Option(min=16, max=512, help="Square image side in pixels.")] = 96,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+    expert: Annotated[str, typer.Option(
+        help="deadline (GA-DDPG's 20-step planner) | capped (the earlier per-step-capped expert).")] = "deadline",
 ):
     """Collect scripted-expert grasping demonstrations in the bundled PyBullet benchmark."""
     from spartn.data import validate as validate_file
     from spartn.sim.collect import collect as run_collect
+    from spartn.sim.expert import EXPERTS
 
+    if expert not in EXPERTS:
+        raise SpartnInputError(f"--expert {expert!r}: choose one of {', '.join(EXPERTS)}")
     objs = _objects_or_fail(objects)
     path = run_collect(objs, episodes, seed, out, dart=dart, workers=workers,
-                       image_size=image_size, depth=depth, quiet=quiet)
+                       image_size=image_size, depth=depth, quiet=quiet, expert=expert)
     s = validate_file(path)
     rate = "unknown" if s["success_rate"] is None else f"{100 * s['success_rate']:.1f}%"
     typer.echo(f"wrote {path}: {s['demos']} demos, {s['steps']} steps, expert success {rate}")

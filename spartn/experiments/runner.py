@@ -235,6 +235,7 @@ def run_experiment(
             workers=workers,
             image_size=int(col["image_size"]),
             quiet=quiet,
+            expert=str(col.get("expert", "deadline")),
         )
         if need_dart:
             collect(
@@ -246,6 +247,7 @@ def run_experiment(
                 workers=workers,
                 image_size=int(col["image_size"]),
                 quiet=quiet,
+                expert=str(col.get("expert", "deadline")),
             )
         from spartn.data import validate
 

@@ -96,12 +96,12 @@ def run_expert_episode(scene, expert, obj: ObjectSpec, scene_seed: int, dart_rng
 _WORKER: dict = {}
 
 
-def _worker_init(config_dict: dict) -> None:
-    from spartn.sim.expert import Expert
+def _worker_init(config_dict: dict, expert: str = "deadline") -> None:
+    from spartn.sim.expert import make_expert
     from spartn.sim.scene import GraspScene, SceneConfig
 
     _WORKER["scene"] = GraspScene(SceneConfig.from_dict(config_dict))
-    _WORKER["expert"] = Expert()
+    _WORKER["expert"] = make_expert(expert)
 
 
 def _worker_episode(job: tuple) -> Demo:
@@ -112,9 +112,9 @@ def _worker_episode(job: tuple) -> Demo:
                               rng, depth=depth, name=f"demo_{i}")
 
 
-def _episodes(jobs: list[tuple], config_dict: dict, workers: int) -> Iterator[Demo]:
+def _episodes(jobs: list[tuple], config_dict: dict, workers: int, expert: str = "deadline") -> Iterator[Demo]:
     if workers <= 1:
-        _worker_init(config_dict)
+        _worker_init(config_dict, expert)
         try:
             for job in jobs:
                 yield _worker_episode(job)
@@ -124,12 +124,12 @@ def _episodes(jobs: list[tuple], config_dict: dict, workers: int) -> Iterator[De
     import multiprocessing as mp
 
     with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_worker_init,
-                             initargs=(config_dict,)) as pool:
+                             initargs=(config_dict, expert)) as pool:
         yield from pool.map(_worker_episode, jobs, chunksize=1)
 
 
 def collect(objects, episodes: int, seed: int, out, dart: bool = False, workers: int = 1, image_size: int = 96,
-            depth: bool = False, quiet: bool = False, config=None) -> Path:
+            depth: bool = False, quiet: bool = False, config=None, expert: str = "deadline") -> Path:
     """Collect ``episodes`` expert demonstrations into a DESIGN §3 file at ``out`` (atomic write).
 
     Args:
@@ -141,13 +141,18 @@ def collect(objects, episodes: int, seed: int, out, dart: bool = False, workers:
         image_size: square image side (pixels).
         depth: also store ``obs/robot0_eye_in_hand_depth``.
         config: a :class:`spartn.sim.scene.SceneConfig` (overrides ``image_size``).
+        expert: ``"deadline"`` (GA-DDPG's 20-step planner, the default) or ``"capped"`` (the earlier expert);
+            see :mod:`spartn.sim.expert`.
     Returns:
         the output path.
     """
+    from spartn.sim.expert import EXPERTS
     from spartn.sim.scene import GraspScene, SceneConfig
 
     if episodes <= 0:
         raise ValueError(f"episodes must be positive, got {episodes}")
+    if expert not in EXPERTS:
+        raise ValueError(f"unknown expert {expert!r}: choose one of {', '.join(EXPERTS)}")
     objs = objects if (isinstance(objects, list) and objects and isinstance(objects[0], ObjectSpec)) \
         else resolve_objects(objects)
     cfg = config or SceneConfig(height=image_size, width=image_size)
@@ -160,15 +165,15 @@ def collect(objects, episodes: int, seed: int, out, dart: bool = False, workers:
         gripper_mask=mask,
         action_scale=np.asarray(cfg.action_scale, dtype=np.float64),
         env_args={"env_name": "spartn-sim-grasp", "type": "spartn.sim", "env_kwargs": cfg.to_dict(),
-                  "objects": spec, "dart": dart, "seed": int(seed)},
-        attrs={"collector": "expert", "dart": bool(dart), "seed": int(seed)},
+                  "objects": spec, "dart": dart, "seed": int(seed), "expert": expert},
+        attrs={"collector": "expert", "expert": expert, "dart": bool(dart), "seed": int(seed)},
     )
     chosen = episode_objects(objs, episodes, seed)
     jobs = [(i, chosen[i].to_dict(), int(seed), bool(dart), bool(depth)) for i in range(episodes)]
     successes = 0
     with DatasetWriter(out, meta) as writer, progress_bar(quiet) as bar:
         task = bar.add_task("collect", total=episodes)
-        for demo in _episodes(jobs, cfg.to_dict(), workers):
+        for demo in _episodes(jobs, cfg.to_dict(), workers, expert):
             writer.write_demo(demo)
             successes += int(bool(demo.success))
             bar.update(task, advance=1, description=f"collect ({successes} ok)")

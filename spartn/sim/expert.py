@@ -1,9 +1,18 @@
-"""The scripted grasping expert (DESIGN §5) that produces the demonstrations τ of Algorithm 1 (line 1).
+"""The scripted grasping experts (DESIGN §5) that produce the demonstrations τ of Algorithm 1 (line 1).
 
-It picks one of the object's precomputed antipodal grasps (:mod:`spartn.sim.grasps`) that is reachable, clears
-the table and needs the least rotation from the current hand pose, then moves along a straight SE(3) path: to a
-pre-grasp 8 cm back along the approach axis, down the axis to the grasp, close. Every call re-plans from the
-current state, so the expert labels any visited state (DART's noisy states, DAgger's policy states).
+:class:`Expert` (the default) is a *deadline planner* after GA-DDPG's OMG expert (``env/panda_scene.py``,
+``omg/planner.py``): a fixed horizon of ``HORIZON`` = 20 time-indexed waypoints to one of the object's antipodal
+grasps (:mod:`spartn.sim.grasps`), the last ``APPROACH_STEPS`` = 5 of them a straight 8 cm stand-off approach along
+the grasp's axis, then close. The grasp is GA-DDPG's rule: among grasps that need at most 90° of hand rotation
+from the current hand and do not turn the wrist camera upside down, the nearest in joint space (IK-checked).
+Each step's label is the SE(3) delta from the current pose to the next waypoint, clipped to the action bounds
+(±6 cm, ±π/6 per axis) and nothing tighter. Every call re-plans from the current state with the *remaining*
+steps as the deadline (``max(HORIZON − t, 1)``), so DART's and DAgger's off-path states get a correction spread
+over the steps that are left, as GA-DDPG's re-planned labels are.
+
+:class:`StepCappedExpert` is the earlier expert (least rotation from the current hand, per-step caps of
+2.5 cm / 0.12 rad, no deadline). Its demos rotate a median 1.4° a step, and on its benchmark DAgger scored below
+BC; it stays for comparison (``spartn collect --expert capped``).
 """
 
 from __future__ import annotations
@@ -11,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from spartn.geometry import GRIPPER_CLOSE, GRIPPER_OPEN, clip_action, encode_action, invert, make_pose
+from spartn.geometry import GRIPPER_CLOSE, GRIPPER_OPEN, clip_action, decode_action, encode_action, invert, make_pose
 from spartn.sim.grasps import gripper_corners, load_grasps
 from spartn.sim.scene import IK_TOLERANCE_POS, IK_TOLERANCE_ROT, TABLE_TOP_Z, pose_error
 
@@ -71,8 +80,8 @@ def flat_grasps(scene, T_world_obj: np.ndarray, n_dirs: int = 18) -> np.ndarray:
     return np.stack([T for _, T in out]) if out else np.zeros((0, 4, 4))
 
 
-class Expert:
-    """Re-planning antipodal-grasp expert: ``act(scene) -> (7,)`` normalised action (DESIGN §2)."""
+class StepCappedExpert:
+    """The earlier re-planning expert (no deadline, per-step caps): ``act(scene) -> (7,)`` normalised action."""
 
     def __init__(self, standoff: float = STANDOFF, max_step_pos: float = MAX_STEP_POS,
                  max_step_rot: float = MAX_STEP_ROT, check_ik: int = 30):
@@ -202,4 +211,195 @@ class Expert:
         return action
 
 
-__all__ = ["Expert", "step_towards", "STANDOFF", "IK_TOLERANCE_POS", "IK_TOLERANCE_ROT"]
+
+
+# ---------------------------------------------------------------------- the deadline planner (GA-DDPG's expert)
+HORIZON = 20
+APPROACH_STEPS = 5
+#: GA-DDPG's ``target_hand_filter_angle`` (experiments/config.py): grasps needing more hand rotation are dropped.
+MAX_HAND_ROTATION = np.pi / 2
+#: World z of the camera's image-down axis above which a grasp would show the scene upside down (GA-DDPG's
+#: ``downward_masks``, which drops hand poses whose camera side points down, in its hand frame).
+UPSIDE_DOWN_Z = 0.3
+#: Weights of the joint-space distance (OMG's ``link_smooth_weight`` favours the proximal joints).
+JOINT_WEIGHTS = np.array([1.0, 1.0, 1.0, 1.0, 0.5, 0.5, 0.5])
+#: A hand farther than this from where the last label should have taken it has been moved off the plan (DART noise,
+#: a policy's own action): the grasp is chosen again from the visited state.
+OFF_PLAN_POS = 0.005
+OFF_PLAN_ROT = 0.03
+#: Steps past the horizon after which the expert closes wherever it is (the episode then fails honestly).
+OVERTIME = 4
+
+
+def approach_waypoint(T_world_grasp: np.ndarray, remaining: int, standoff: float = STANDOFF,
+                      approach_steps: int = APPROACH_STEPS) -> np.ndarray:
+    """Waypoint of the stand-off tail with ``remaining`` steps (≤ ``approach_steps``) to go after it is reached.
+
+    ``T_world_grasp @ [0, 0, −standoff · remaining / approach_steps]``: 0 is the grasp, ``approach_steps`` the
+    pre-grasp ``standoff`` back along the approach axis (EE +z).
+    """
+    depth = standoff * float(remaining) / float(approach_steps)
+    return T_world_grasp @ make_pose(np.eye(3), np.array([0.0, 0.0, -depth]))
+
+
+def deadline_step(T_world_ee: np.ndarray, T_world_grasp: np.ndarray, remaining: int, standoff: float = STANDOFF,
+                  approach_steps: int = APPROACH_STEPS) -> np.ndarray:
+    """``T_world_target`` of the next step of a time-indexed plan that reaches the grasp in ``remaining`` steps.
+
+    With ``r = remaining`` (≥ 1) and ``A = approach_steps``: while ``r > A`` the plan is the straight SE(3) path
+    (translation linear, rotation about one axis) from the current pose to the pre-grasp, divided into the
+    ``r − A`` steps left before the tail, and the next waypoint is the first of them; in the tail (``r ≤ A``) it
+    is :func:`approach_waypoint` with ``r − 1`` steps to go. Re-planning from a plan's own waypoint gives the
+    same next waypoint, so a noise-free rollout follows the plan exactly.
+    """
+    r = max(int(remaining), 1)
+    if r <= approach_steps:
+        return approach_waypoint(T_world_grasp, r - 1, standoff, approach_steps)
+    T_pre = approach_waypoint(T_world_grasp, approach_steps, standoff, approach_steps)
+    T_ee_pre = invert(T_world_ee) @ T_pre
+    n = r - approach_steps
+    rotvec = Rotation.from_matrix(T_ee_pre[:3, :3]).as_rotvec()
+    return T_world_ee @ make_pose(Rotation.from_rotvec(rotvec / n).as_matrix(), T_ee_pre[:3, 3] / n)
+
+
+class Expert:
+    """GA-DDPG-style deadline planner (module docstring): ``act(scene) -> (7,)`` normalised action (DESIGN §2).
+
+    It reads the step index from ``scene.num_steps``, so it labels any visited state of any episode; ``reset()``
+    starts a new episode. ``grasp_switches`` counts how often a re-plan chose another grasp (a diagnostic of label
+    consistency at off-path states).
+    """
+
+    def __init__(self, horizon: int = HORIZON, approach_steps: int = APPROACH_STEPS, standoff: float = STANDOFF,
+                 max_hand_rotation: float = MAX_HAND_ROTATION, check_ik: int = 16):
+        if not 1 <= approach_steps < horizon:
+            raise ValueError(f"need 1 <= approach_steps < horizon, got {approach_steps}, {horizon}")
+        self.horizon = int(horizon)
+        self.approach_steps = int(approach_steps)
+        self.standoff = float(standoff)
+        self.max_hand_rotation = float(max_hand_rotation)
+        self.check_ik = int(check_ik)
+        self.reset()
+
+    def reset(self) -> None:
+        self._key = None
+        self._T_obj_grasp: np.ndarray | None = None
+        self._T_world_obj_at_plan: np.ndarray | None = None
+        self._expected: np.ndarray | None = None
+        self.grasp_switches = 0
+
+    # ------------------------------------------------------------------ grasp choice
+    def candidates(self, scene) -> np.ndarray:
+        """``T_obj_grasp`` (G, 4, 4) the object's grasps (and their 180° flips) that clear the table."""
+        G, _, depth = load_grasps(scene.obj)
+        T_world_obj = scene.object_pose()
+        if len(G):
+            G = np.concatenate([G, G @ _rz(np.pi)])  # the Panda's fingers are symmetric
+            Tw = T_world_obj @ G
+            corners = gripper_corners()
+            back = make_pose(np.eye(3), np.array([0.0, 0.0, -self.standoff]))
+            Tpre = Tw @ back
+            zmin = np.minimum(
+                np.min(np.einsum("gij,kj->gki", Tw[:, :3, :3], corners)[..., 2], axis=1) + Tw[:, 2, 3],
+                np.min(np.einsum("gij,kj->gki", Tpre[:, :3, :3], corners)[..., 2], axis=1) + Tpre[:, 2, 3])
+            G = G[zmin > TABLE_TOP_Z + TABLE_CLEARANCE]
+        if len(G) == 0:  # a flat object: no antipodal pair clears the table; pinch it from above
+            G = flat_grasps(scene, T_world_obj)
+        return G
+
+    def choose_grasp(self, scene) -> np.ndarray | None:
+        """GA-DDPG's rule from the current state: ≤ 90° of hand rotation, camera not upside down, nearest in
+        (weighted) joint space among the ``check_ik`` candidates nearest in SE(3) whose grasp and pre-grasp the
+        IK reaches. Returns ``T_obj_grasp`` (4, 4) or None."""
+        G = self.candidates(scene)
+        if len(G) == 0:
+            return None
+        T_world_obj, T_world_ee = scene.object_pose(), scene.ee_pose()
+        Tw = T_world_obj @ G
+        angle = Rotation.from_matrix(np.einsum("ji,gjk->gik", T_world_ee[:3, :3], Tw[:, :3, :3])).magnitude()
+        # Image-down axis of the camera at the grasp, in world: R_world_ee @ R_ee_cam[:, 1].
+        down = np.einsum("gij,j->gi", Tw[:, :3, :3], np.asarray(scene.T_ee_cam)[:3, 1])
+        ok = (angle <= self.max_hand_rotation) & (down[:, 2] < UPSIDE_DOWN_Z)
+        if not ok.any():
+            ok = down[:, 2] < UPSIDE_DOWN_Z
+        if not ok.any():
+            ok = np.ones(len(G), bool)
+        idx = np.flatnonzero(ok)
+        T_pre = Tw[idx] @ make_pose(np.eye(3), np.array([0.0, 0.0, -self.standoff]))
+        dist = np.linalg.norm(T_pre[:, :3, 3] - T_world_ee[:3, 3], axis=1)
+        proxy = angle[idx] + dist / 0.1  # 10 cm of travel ~ 1 rad of wrist rotation in joint space
+        order = idx[np.argsort(proxy, kind="stable")][: self.check_ik]
+        q_now = scene.joint_positions()
+        best, best_cost = None, np.inf
+        for i in order:
+            T_pre_i = Tw[i] @ make_pose(np.eye(3), np.array([0.0, 0.0, -self.standoff]))
+            q = scene.ik_solution(T_pre_i)
+            if q is None or not scene.ik_reachable(Tw[i]):
+                continue
+            cost = float(np.linalg.norm(JOINT_WEIGHTS * (q - q_now)))
+            if cost < best_cost:
+                best, best_cost = G[i], cost
+        return best if best is not None else G[order[0]]
+
+    def _plan(self, scene) -> np.ndarray | None:
+        key = (scene.obj.name if scene.obj else None, scene.seed)
+        if key != self._key:
+            self.reset()
+            self._key = key
+        T_world_obj = scene.object_pose()
+        moved = self._T_world_obj_at_plan is None or any(
+            e > tol for e, tol in zip(pose_error(self._T_world_obj_at_plan, T_world_obj), (0.005, 0.05), strict=True))
+        off_plan = self._expected is not None and any(
+            e > tol for e, tol in zip(pose_error(self._expected, scene.ee_pose()), (OFF_PLAN_POS, OFF_PLAN_ROT),
+                                      strict=True))
+        if self._T_obj_grasp is None or moved or off_plan:
+            new = self.choose_grasp(scene)
+            if self._T_obj_grasp is not None and new is not None and not np.allclose(new, self._T_obj_grasp):
+                self.grasp_switches += 1
+            self._T_obj_grasp = new
+            self._T_world_obj_at_plan = T_world_obj
+        return self._T_obj_grasp
+
+    # ------------------------------------------------------------------ acting
+    def remaining(self, scene) -> int:
+        """Steps left to the deadline at the scene's current step: ``max(horizon − t, 1)``."""
+        return max(self.horizon - int(scene.num_steps), 1)
+
+    def target(self, scene) -> tuple[np.ndarray | None, bool]:
+        """(``T_world_target`` the next waypoint, ``close``: True when the EE is at the grasp or out of time)."""
+        T_obj_grasp = self._plan(scene)
+        if T_obj_grasp is None:
+            return None, True
+        T_world_grasp = scene.object_pose() @ T_obj_grasp
+        T_world_ee = scene.ee_pose()
+        pos_err, rot_err = pose_error(T_world_ee, T_world_grasp)
+        if (pos_err < AT_GRASP_POS and rot_err < AT_GRASP_ROT) or scene.num_steps >= self.horizon + OVERTIME:
+            return T_world_grasp, True
+        return deadline_step(T_world_ee, T_world_grasp, self.remaining(scene), self.standoff,
+                             self.approach_steps), False
+
+    def act(self, scene) -> np.ndarray:
+        """The expert's normalised 7-D action at the scene's current state (re-planned; clipped to [−1, 1])."""
+        T_world_target, close = self.target(scene)
+        if close:
+            self._expected = None
+            return encode_action(np.eye(4), GRIPPER_CLOSE, scene.action_scale)
+        T_world_ee = scene.ee_pose()
+        action, _ = clip_action(encode_action(invert(T_world_ee) @ T_world_target, GRIPPER_OPEN, scene.action_scale))
+        T_ee_eedes, _ = decode_action(action, scene.action_scale)
+        self._expected = T_world_ee @ T_ee_eedes
+        return action
+
+
+EXPERTS = {"deadline": Expert, "capped": StepCappedExpert}
+
+
+def make_expert(name: str = "deadline"):
+    """``"deadline"`` (GA-DDPG's horizon planner, the default) or ``"capped"`` (the earlier expert)."""
+    if name not in EXPERTS:
+        raise ValueError(f"unknown expert {name!r}: choose one of {', '.join(EXPERTS)}")
+    return EXPERTS[name]()
+
+
+__all__ = ["EXPERTS", "Expert", "StepCappedExpert", "approach_waypoint", "deadline_step", "make_expert",
+           "step_towards", "STANDOFF", "HORIZON", "APPROACH_STEPS", "IK_TOLERANCE_POS", "IK_TOLERANCE_ROT"]

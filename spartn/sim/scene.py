@@ -90,11 +90,21 @@ class SceneConfig:
     T_ee_cam: list = field(default_factory=lambda: _default_T_ee_cam().tolist())
     action_scale: list = field(default_factory=lambda: DEFAULT_ACTION_SCALE.tolist())
     max_steps: int = 40
+    #: How the first EE pose is drawn: ``"gaddpg"`` (GA-DDPG's ``_sample_ef``: polar angle 0–``ee_polar_deg``
+    #: from the vertical, azimuth within ±``ee_azimuth_deg`` of the object→robot direction, ±3 cm jitter, clipped
+    #: to a box in front of the robot) or ``"legacy"`` (elevation ``ee_elevation_deg`` and a random roll, the
+    #: sampler of datasets collected before 2026-12-15's expert change).
+    start_sampler: str = "gaddpg"
     ee_radius: tuple[float, float] = (0.2, 0.5)
+    ee_polar_deg: float = 120.0
+    ee_jitter: float = 0.03
+    #: GA-DDPG's clip of the start position, relative to the robot base: x, y, z (metres).
+    ee_box: tuple[tuple[float, float], ...] = ((0.0, 0.5), (-0.3, 0.3), (0.2, 0.6))
     ee_elevation_deg: tuple[float, float] = (35.0, 80.0)
-    ee_azimuth_deg: float = 70.0  # half-range around the object→robot direction
-    object_x: tuple[float, float] = (0.45, 0.65)
-    object_y: tuple[float, float] = (-0.15, 0.15)
+    ee_azimuth_deg: float = 90.0  # half-range around the object→robot direction
+    #: Object position (world; the robot base is at x = −0.05): GA-DDPG's 0.40–0.45 m in front of the base.
+    object_x: tuple[float, float] = (0.35, 0.40)
+    object_y: tuple[float, float] = (-0.125, 0.125)
     lift_steps: int = 10
     lift_height: float = 0.03
     success_height: float = 0.08
@@ -114,10 +124,14 @@ class SceneConfig:
     def from_dict(cls, d: dict | None) -> SceneConfig:
         if d:  # a config saved before supersampling existed was rendered at one sample per pixel
             d = {"supersample": 1, **d}
+        if d and "start_sampler" not in d:  # saved before the GA-DDPG start distribution: keep its own
+            d = {"start_sampler": "legacy", "ee_azimuth_deg": 70.0, "object_x": (0.45, 0.65),
+                 "object_y": (-0.15, 0.15), **d}
         d = dict(d or {})
         known = {f for f in cls.__dataclass_fields__}
         cfg = cls(**{k: v for k, v in d.items() if k in known})
         cfg.ee_radius = tuple(cfg.ee_radius)
+        cfg.ee_box = tuple(tuple(b) for b in cfg.ee_box)
         cfg.ee_elevation_deg = tuple(cfg.ee_elevation_deg)
         cfg.object_x, cfg.object_y = tuple(cfg.object_x), tuple(cfg.object_y)
         cfg.light_direction = tuple(cfg.light_direction)
@@ -295,6 +309,37 @@ class GraspScene:
 
         Rejection-sampled (same generator, so still deterministic) until the IK reaches it within tolerance.
         """
+        if self.config.start_sampler == "legacy":
+            return self._sample_ee_pose_legacy(rng)
+        if self.config.start_sampler != "gaddpg":
+            raise ValueError(f"unknown start_sampler {self.config.start_sampler!r}: gaddpg | legacy")
+        cfg = self.config
+        center = self._T_world_obj0[:3, 3]
+        base = np.asarray(ROBOT_BASE)
+        to_robot = np.arctan2(base[1] - center[1], base[0] - center[0])
+        lo = np.array([b[0] for b in cfg.ee_box]) + np.array([base[0], base[1], TABLE_TOP_Z])
+        hi = np.array([b[1] for b in cfg.ee_box]) + np.array([base[0], base[1], TABLE_TOP_Z])
+        best, best_err = None, np.inf
+        for _ in range(60):
+            polar = rng.uniform(0.0, np.deg2rad(cfg.ee_polar_deg))
+            azim = to_robot + np.deg2rad(rng.uniform(-cfg.ee_azimuth_deg, cfg.ee_azimuth_deg))
+            r = rng.uniform(*cfg.ee_radius)
+            jitter = rng.uniform(-cfg.ee_jitter, cfg.ee_jitter, 3)
+            d = np.array([np.sin(polar) * np.cos(azim), np.sin(polar) * np.sin(azim), np.cos(polar)])
+            p = np.clip(center + r * d + jitter, lo, hi)
+            if np.linalg.norm(p - center) < 0.12:
+                continue
+            T = look_at_pose(p, center)
+            err = self.set_ee_pose(T)
+            if err[0] < IK_TOLERANCE_POS and err[1] < IK_TOLERANCE_ROT:
+                return self.ee_pose()
+            if err[0] + 0.1 * err[1] < best_err:
+                best, best_err = T, err[0] + 0.1 * err[1]
+        self.set_ee_pose(best)
+        return self.ee_pose()
+
+    def _sample_ee_pose_legacy(self, rng: np.random.Generator) -> np.ndarray:
+        """The start sampler of datasets collected before the GA-DDPG distribution (``start_sampler="legacy"``)."""
         cfg = self.config
         center = self._T_world_obj0[:3, 3]
         to_robot = np.arctan2(ROBOT_BASE[1] - center[1], ROBOT_BASE[0] - center[0])
@@ -413,6 +458,26 @@ class GraspScene:
             if err[0] < IK_TOLERANCE_POS * 0.2 and err[1] < IK_TOLERANCE_ROT * 0.2:
                 break
         return err
+
+    def teleport(self, T_world_ee: np.ndarray, step: int) -> tuple[float, float]:
+        """Put the arm at ``T_world_ee`` as step ``step`` of the episode (a visited state of a recorded episode,
+        e.g. to ask the expert for its label there); returns the IK residual as :meth:`set_ee_pose` does."""
+        err = self.set_ee_pose(T_world_ee)
+        self._steps = int(step)
+        return err
+
+    def joint_positions(self) -> np.ndarray:
+        """(7,) the arm's joint angles (radians)."""
+        return self._joints().copy()
+
+    def ik_solution(self, T_world_ee: np.ndarray, slack: float = 2.0) -> np.ndarray | None:
+        """(7,) joints that put the EE at ``T_world_ee`` (within ``slack`` × tolerance), or None; the arm is left
+        where it was."""
+        q = self._joints()
+        err = self.set_ee_pose(T_world_ee)
+        q_goal = self._joints().copy()
+        self._set_joints(q)
+        return q_goal if err[0] < slack * IK_TOLERANCE_POS and err[1] < slack * IK_TOLERANCE_ROT else None
 
     def ik_reachable(self, T_world_ee: np.ndarray, slack: float = 2.0) -> bool:
         """Whether IK reaches ``T_world_ee`` within ``slack`` × tolerance; the arm is left where it was."""

@@ -108,7 +108,7 @@ def test_dart_noise_within_bounds_and_labels_are_expert_actions(tmp_path):
     with GraspScene(SceneConfig()) as scene:
         scene.reset(obj, episode_seeds(5, 0)[0])
         k = max(d.attrs["dart_steps"]) + 1 if d.attrs["dart_steps"] else 3
-        scene.set_ee_pose(d.T_world_ee[k])
+        scene.teleport(d.T_world_ee[k], k)  # the label depends on the state and the steps left (deadline)
         assert pose_error(scene.ee_pose(), d.T_world_ee[k])[0] < 1e-3
         np.testing.assert_allclose(Expert().act(scene), d.actions[k], atol=0.05)
 

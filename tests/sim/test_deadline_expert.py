@@ -1,0 +1,114 @@
+"""The deadline expert (DESIGN §5, after GA-DDPG's OMG expert): 20 time-indexed waypoints, a 5-step stand-off tail,
+GA-DDPG's grasp rule, and re-plans to the remaining deadline."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+from spartn.geometry import decode_action, invert, make_pose, pose_from_vector
+from spartn.sim.expert import Expert, approach_waypoint, deadline_step
+from spartn.sim.objects import resolve_objects
+from spartn.sim.scene import GraspScene, SceneConfig, pose_error
+
+
+@pytest.fixture(scope="module")
+def scene():
+    s = GraspScene(SceneConfig())
+    yield s
+    s.close()
+
+
+def _pose(v):
+    return pose_from_vector(np.asarray(v, dtype=np.float64))
+
+
+def test_approach_waypoints_are_the_standoff_line():
+    T_grasp = _pose([0.4, 0.1, 0.05, 0.3, -0.2, 1.0])
+    for remaining in range(6):
+        W = approach_waypoint(T_grasp, remaining, standoff=0.08, approach_steps=5)
+        local = invert(T_grasp) @ W
+        np.testing.assert_allclose(local[:3, :3], np.eye(3), atol=1e-12)
+        np.testing.assert_allclose(local[:3, 3], [0.0, 0.0, -0.016 * remaining], atol=1e-12)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(-0.4, 0.4), min_size=3, max_size=3), st.lists(st.floats(-1.2, 1.2), min_size=3, max_size=3),
+       st.integers(6, 20))
+def test_following_the_plan_reaches_pregrasp_then_grasp_on_time(t, r, remaining):
+    """Noise-free, the plan arrives at the pre-grasp when 5 steps are left and at the grasp when none are; each
+    pre-tail step is the same fraction of the straight path (re-planning from a waypoint changes nothing)."""
+    T_grasp = _pose([0.45, 0.0, 0.03, np.pi, 0.0, 0.3])
+    T = T_grasp @ _pose([*t, *r])
+    T_pre = approach_waypoint(T_grasp, 5)
+    d0 = np.linalg.norm(T[:3, 3] - T_pre[:3, 3])
+    steps = []
+    for left in range(remaining, 0, -1):
+        T_next = deadline_step(T, T_grasp, left)
+        steps.append(np.linalg.norm(T_next[:3, 3] - T[:3, 3]))
+        T = T_next
+        if left == 6:
+            assert pose_error(T, T_pre)[0] < 1e-9 and pose_error(T, T_pre)[1] < 1e-7
+    assert pose_error(T, T_grasp)[0] < 1e-9 and pose_error(T, T_grasp)[1] < 1e-7
+    n_pre = remaining - 5
+    np.testing.assert_allclose(steps[:n_pre], d0 / n_pre, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(steps[n_pre:], 0.016, atol=1e-9)
+
+
+def test_a_late_replan_spreads_the_correction_over_the_steps_left():
+    T_grasp = _pose([0.45, 0.0, 0.03, np.pi, 0.0, 0.0])
+    T_pre = approach_waypoint(T_grasp, 5)
+    T = T_pre @ make_pose(Rotation.from_euler("x", 0.3).as_matrix(), np.array([0.05, 0.0, 0.0]))
+    one = deadline_step(T, T_grasp, 6)   # one step before the tail: the whole correction now
+    three = deadline_step(T, T_grasp, 8)  # three steps left: a third of it
+    assert pose_error(one, T_pre)[0] < 1e-9
+    np.testing.assert_allclose(np.linalg.norm(three[:3, 3] - T[:3, 3]), 0.05 / 3, rtol=1e-6)
+
+
+@pytest.mark.parametrize("name,seed", [("random_010", 11), ("random_321", 12), ("duck", 13)])
+def test_demo_takes_the_horizon_and_obeys_the_grasp_rule(scene, name, seed):
+    scene.reset(resolve_objects(name)[0], seed)
+    expert = Expert()
+    T_start = scene.ee_pose()
+    n, done = 0, False
+    while not done:
+        a = expert.act(scene)
+        if n == 0:
+            T_grasp = scene.object_pose() @ expert._T_obj_grasp
+            # GA-DDPG's rule: ≤ 90° of hand rotation; the camera's image-down axis not pointing up in the world
+            assert pose_error(T_start, T_grasp)[1] <= np.pi / 2 + 1e-9
+            assert (T_grasp[:3, :3] @ scene.T_ee_cam[:3, 1])[2] < 0.3
+        assert np.all(np.abs(a) <= 1.0)
+        done = scene.step(a)
+        n += 1
+    assert scene.success and n == 21  # 20 waypoints, then close
+    assert expert.grasp_switches == 0
+
+
+def test_replan_after_a_push_keeps_the_deadline(scene):
+    scene.reset(resolve_objects("random_010")[0], 14)
+    expert = Expert()
+    n, done = 0, False
+    while not done:
+        if n == 8:
+            scene.set_ee_pose(scene.ee_pose() @ _pose([0.04, -0.04, 0.0, 0.2, -0.2, 0.2]))
+        a = expert.act(scene)
+        T, _ = decode_action(a, scene.action_scale)
+        done = scene.step(a)
+        n += 1
+    assert scene.success and n <= 21
+
+
+def test_labels_depend_on_the_steps_left(scene):
+    """The same state labelled with fewer steps left asks for a larger step (the deadline planner)."""
+    scene.reset(resolve_objects("random_321")[0], 15)
+    T0 = scene.ee_pose()
+    sizes = []
+    for step in (0, 10):
+        scene.teleport(T0, step)
+        T, _ = decode_action(Expert().act(scene), scene.action_scale)
+        sizes.append(np.linalg.norm(T[:3, 3]))
+    assert sizes[1] > 1.5 * sizes[0]
