@@ -490,6 +490,8 @@ def train_cmd(
     ckpt_every: Annotated[int, typer.Option(help="Checkpoint every K steps.")] = 1000,
     proprio: Annotated[bool, typer.Option("--proprio", help="Also feed T_world_ee to the head.")] = False,
     threads: Annotated[int, typer.Option(help="torch threads while training (0: torch's default).")] = 1,
+    ema: Annotated[float, typer.Option(help="EMA decay of the weights per step (0 = off; e.g. 0.999).")] = 0.0,
+    lr_schedule: Annotated[str, typer.Option(help="constant | cosine (decays to 0 at --steps).")] = "constant",
     quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
 ):
     """Behaviour cloning on D (∪ D~): Algorithm 1 line 19. Prints the checkpoint path and final losses."""
@@ -501,7 +503,8 @@ def train_cmd(
     try:
         cfg = TrainConfig(data=data, aug=aug, encoder=encoder, loss=loss, steps=steps, batch=batch, lr=lr, seed=seed,
                           out=out, image_aug=image_aug, weights=weights, resume=resume, device=device,
-                          quiet=quiet, ckpt_every=ckpt_every, proprio=proprio, threads=threads or None)
+                          quiet=quiet, ckpt_every=ckpt_every, proprio=proprio, threads=threads or None, ema=ema,
+                          lr_schedule=lr_schedule)
         ckpt = train(cfg)
     except ValueError as err:
         if type(err).__name__ == "DatasetError":

@@ -125,6 +125,15 @@ def _log(quiet: bool, msg: str) -> None:
         Console(stderr=True).print(f"[bold cyan]spartn experiment[/] {msg}")
 
 
+#: Optional [train] keys of the training recipe, passed on only when a profile sets them (so runs made before they
+#: existed keep their cache keys).
+RECIPE_KEYS = ("ema", "lr_schedule")
+
+
+def _recipe(tr: dict) -> dict:
+    return {k: tr[k] for k in RECIPE_KEYS if k in tr}
+
+
 def _train_job(job: dict) -> str:
     """Train one policy and mark its unit done at once, so a run killed mid-stage keeps every finished policy."""
     from spartn.policy import TrainConfig, train
@@ -347,6 +356,7 @@ def run_experiment(
                     "out": str(policy_dir(m, seed)),
                     "image_aug": m.image_aug,
                     "quiet": True,
+                    **_recipe(tr),
                 }
                 aug_key = _augment_key(aug_cfg, m.synthesizer) if aug else None
                 paths = {k: os.path.relpath(job[k], out) if job[k] else None for k in ("data", "aug", "out")}
@@ -392,6 +402,7 @@ def run_experiment(
             "seed": int(seed),
             "init_policy": init,
             "quiet": True,
+            **_recipe(tr),
         }
 
     timed("train", train_stage)

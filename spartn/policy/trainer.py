@@ -30,6 +30,7 @@ from spartn.progress import progress_bar
 
 CHECKPOINT_NAME = "checkpoint.pt"
 CHECKPOINT_FORMAT = "spartn-policy/1"
+LR_SCHEDULES = ("constant", "cosine")
 
 
 @dataclass
@@ -65,6 +66,11 @@ class TrainConfig:
     ckpt_every: int = 1000
     eval_every: int = 250
     log_every: int = 25
+    #: Exponential moving average of the weights (and batch-norm statistics), decay per step; 0 = off. With it on,
+    #: the checkpoint's policy is the average (torch.optim.swa_utils), which cuts seed-to-seed spread.
+    ema: float = 0.0
+    #: Learning-rate schedule: "constant" (App. D.1) or "cosine" (decays to 0 at ``steps``).
+    lr_schedule: str = "constant"
     #: torch intra-op threads while training (None: leave torch's setting). One by default: on a shared
     #: 2-core machine two OpenMP threads measured 7× slower per step than one (spin-wait contention).
     threads: int | None = 1
@@ -80,6 +86,10 @@ class TrainConfig:
             raise ValueError("p_aug must be in [0, 1] and freeze_fraction in [0, 1)")
         if self.lr <= 0:
             raise ValueError(f"lr must be positive, got {self.lr}")
+        if not 0.0 <= self.ema < 1.0:
+            raise ValueError(f"ema must be in [0, 1), got {self.ema}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"unknown lr_schedule {self.lr_schedule!r} (choose from {', '.join(LR_SCHEDULES)})")
         self.head_hidden = tuple(int(h) for h in self.head_hidden)
         self.conv_channels = tuple(int(c) for c in self.conv_channels)
         self.conv_fc = tuple(int(c) for c in self.conv_fc)
@@ -240,6 +250,11 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
         torch.manual_seed(cfg.seed)
         model = build_policy(cfg, data.image_size).to(device)
         optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+        scheduler = (torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=cfg.steps)
+                     if cfg.lr_schedule == "cosine" else None)
+        ema = (torch.optim.swa_utils.AveragedModel(
+            model, multi_avg_fn=torch.optim.swa_utils.get_ema_multi_avg_fn(cfg.ema), use_buffers=True)
+            if cfg.ema > 0 else None)
         sampler = MixedSampler(data.original, data.augmented, cfg.batch, cfg.seed, cfg.p_aug)
         scale = torch.as_tensor(data.action_scale, dtype=torch.float32, device=device)
         augment = ImageAugment(data.image_size) if cfg.image_aug else None
@@ -247,8 +262,12 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
         if cfg.resume and ckpt_path.exists():
             ckpt = torch.load(ckpt_path, map_location=device, weights_only=False)
             _check_resumable(ckpt, cfg)
-            model.load_state_dict(ckpt["model"])
+            model.load_state_dict(ckpt.get("raw_model", ckpt["model"]))
             optimizer.load_state_dict(ckpt["optimizer"])
+            if scheduler is not None and "scheduler" in ckpt:
+                scheduler.load_state_dict(ckpt["scheduler"])
+            if ema is not None and "ema" in ckpt:
+                ema.load_state_dict(ckpt["ema"])
             sampler.load_state_dict(ckpt["sampler"])
             torch.set_rng_state(ckpt["torch_rng"])
             step, log = int(ckpt["step"]), list(ckpt.get("log", []))
@@ -262,7 +281,10 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
                 "train_config": cfg.to_dict(),
                 "action_scale": np.asarray(data.action_scale, dtype=np.float64).tolist(),
                 "image_size": list(data.image_size),
-                "model": model.state_dict(),
+                # The policy is the weight average when EMA is on; the raw weights are kept to resume.
+                "model": (ema.module if ema is not None else model).state_dict(),
+                **({"raw_model": model.state_dict(), "ema": ema.state_dict()} if ema is not None else {}),
+                **({"scheduler": scheduler.state_dict()} if scheduler is not None else {}),
                 "optimizer": optimizer.state_dict(),
                 "sampler": sampler.state_dict(),
                 "torch_rng": torch.get_rng_state(),
@@ -287,6 +309,10 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 optimizer.step()
+                if scheduler is not None:
+                    scheduler.step()
+                if ema is not None:
+                    ema.update_parameters(model)
                 step += 1
                 for key, value in (("loss", float(loss.detach())), *parts.items(),
                                    ("aug_fraction", float(from_aug.float().mean())), ("n", 1)):
@@ -297,7 +323,8 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
                               "frozen_encoder": step <= cfg.freeze_steps,
                               "elapsed_s": round(time.perf_counter() - t_start, 3)}
                     if step % cfg.eval_every == 0 or step == cfg.steps:
-                        v = validation_losses(model, data.valid, scale, cfg, device)
+                        v = validation_losses(ema.module if ema is not None else model, data.valid, scale, cfg,
+                                              device)
                         record["valid_loss"] = None if v is None else v["loss"]
                         if v is not None:
                             record.update(valid_pose=v["pose"], valid_gripper=v["gripper"])
@@ -313,7 +340,7 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
 
 def _check_resumable(ckpt: dict, cfg: TrainConfig) -> None:
     old = ckpt.get("train_config", {})
-    for key in ("encoder", "loss", "batch", "proprio", "seed"):
+    for key in ("encoder", "loss", "batch", "proprio", "seed", "ema", "lr_schedule"):
         if key in old and old[key] != getattr(cfg, key) and not (
             isinstance(old[key], list) and tuple(old[key]) == getattr(cfg, key)
         ):

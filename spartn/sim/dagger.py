@@ -40,6 +40,8 @@ class DaggerConfig:
     loss: str = "mse"
     batch: int = 64
     lr: float = 5e-4
+    ema: float = 0.0
+    lr_schedule: str = "constant"
     seed: int = 0
     max_steps: int = 40
     #: start from this BC checkpoint instead of training round 0.
@@ -143,7 +145,8 @@ def dagger(config: DaggerConfig) -> dict:
 
     def bc(round_dir: Path, extra) -> Path:
         tc = TrainConfig(data=cfg.data, out=round_dir, encoder=cfg.encoder, loss=cfg.loss, steps=cfg.steps,
-                         batch=cfg.batch, lr=cfg.lr, seed=cfg.seed, quiet=cfg.quiet, extra=extra,
+                         batch=cfg.batch, lr=cfg.lr, ema=cfg.ema, lr_schedule=cfg.lr_schedule, seed=cfg.seed,
+                         quiet=cfg.quiet, extra=extra,
                          ckpt_every=max(cfg.steps, 1))
         return train(tc)
 

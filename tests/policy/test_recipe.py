@@ -1,0 +1,77 @@
+"""The training recipe that cuts seed spread (issue 16): EMA weights and a cosine learning-rate decay."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from spartn.policy import TrainConfig, train
+from tests.policy.synthetic import SMALL_NET
+
+
+def _config(data, out, **kw) -> TrainConfig:
+    base = {"steps": 6, "batch": 16, "lr": 1e-3, "seed": 0, "quiet": True, "log_every": 2, "eval_every": 2}
+    return TrainConfig(data=data, out=out, **{**base, **SMALL_NET, **kw})
+
+
+def _ckpt(path) -> dict:
+    return torch.load(path, weights_only=False)
+
+
+def test_ema_is_the_exponential_average_of_the_raw_weights(tmp_path, demos_file):
+    """EMA starts at the first step's weights, then ema ← d·ema + (1 − d)·w (torch's swa_utils), buffers too."""
+    d = 0.7
+    one = _ckpt(train(_config(demos_file, tmp_path / "one", steps=1, ema=d)))
+    two = _ckpt(train(_config(demos_file, tmp_path / "two", steps=2, ema=d)))
+    w1, w2 = one["raw_model"], two["raw_model"]
+    for k, v in two["model"].items():
+        if v.dtype.is_floating_point:
+            torch.testing.assert_close(one["model"][k], w1[k])  # after one step the average is that step's weights
+            torch.testing.assert_close(v, d * w1[k] + (1 - d) * w2[k], rtol=1e-5, atol=1e-6)
+    assert any(not torch.equal(two["model"][k], w2[k]) for k in w2 if w2[k].dtype.is_floating_point)
+
+
+def _train_killed_after_first_checkpoint(cfg, monkeypatch) -> dict:
+    """Run ``cfg`` and 'kill' it right after its first checkpoint is written; returns that checkpoint."""
+    import spartn.policy.trainer as trainer
+
+    real = trainer._atomic_save
+
+    def save_then_die(obj, path):
+        real(obj, path)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(trainer, "_atomic_save", save_then_die)
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg)
+    monkeypatch.setattr(trainer, "_atomic_save", real)
+    return _ckpt(cfg.out / "checkpoint.pt")
+
+
+def test_cosine_schedule_decays_to_zero_and_constant_does_not(tmp_path, demos_file, monkeypatch):
+    cos = _ckpt(train(_config(demos_file, tmp_path / "cos", lr_schedule="cosine")))
+    const = _ckpt(train(_config(demos_file, tmp_path / "const")))
+    assert cos["optimizer"]["param_groups"][0]["lr"] == pytest.approx(0.0, abs=1e-12)
+    assert const["optimizer"]["param_groups"][0]["lr"] == pytest.approx(1e-3)
+    # after 3 of 6 steps the rate is lr · (1 + cos(π · 3/6)) / 2 = lr / 2
+    half = _train_killed_after_first_checkpoint(
+        _config(demos_file, tmp_path / "half", lr_schedule="cosine", ckpt_every=3), monkeypatch)
+    assert half["step"] == 3
+    assert half["optimizer"]["param_groups"][0]["lr"] == pytest.approx(5e-4)
+
+
+def test_resume_with_ema_and_cosine_after_a_kill_is_exact(tmp_path, demos_file, monkeypatch):
+    kw = {"ema": 0.9, "lr_schedule": "cosine", "ckpt_every": 3, "image_aug": True}
+    full = _ckpt(train(_config(demos_file, tmp_path / "full", **kw)))
+    _train_killed_after_first_checkpoint(_config(demos_file, tmp_path / "part", **kw), monkeypatch)
+    resumed = _ckpt(train(_config(demos_file, tmp_path / "part", resume=True, **kw)))
+    for k in full["model"]:
+        assert torch.equal(full["model"][k], resumed["model"][k]), k
+    assert resumed["step"] == 6
+
+
+def test_recipe_options_are_checked():
+    with pytest.raises(ValueError, match="lr_schedule"):
+        TrainConfig(data="x", lr_schedule="linear")
+    with pytest.raises(ValueError, match="ema"):
+        TrainConfig(data="x", ema=1.0)
