@@ -398,6 +398,10 @@ def augment(
     pivot: Annotated[str, typer.Option(
         help="Frame ε acts in: ee (the recorded end-effector), cam (camera centre), hand (the benchmark's panda "
              "hand, 10.5 cm behind the fingertips, the paper's), or x,y,z metres in the ee frame.")] = "ee",
+    label: Annotated[str, typer.Option(
+        help="Corrective label rule: paper (Eq. 6, one step back), future (the demo pose --label-k steps ahead) "
+             "or deadline (the correction spread over the demo's steps left).")] = "paper",
+    label_k: Annotated[int, typer.Option(help="K of --label future.")] = 3,
     workers: Annotated[int, typer.Option(help="Local worker processes.")] = 1,
     ray: Annotated[str | None, typer.Option(help="'local' or a Ray address: one task per demo.")] = None,
     quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
@@ -422,9 +426,9 @@ def augment(
         window = (min(rng_steps), max(rng_steps))
     try:
         params = AugmentParams(synthesizer=synth, n_aug=n_aug, alpha=alpha, beta=beta, steps=window, seed=seed,
-                               pivot=pivot)
+                               pivot=pivot, label=label, label_k=label_k)
     except ValueError as e:
-        raise SpartnInputError(f"--pivot: {e}") from None
+        raise SpartnInputError(f"--pivot/--label: {e}") from None
     kwargs = {"nerf_dir": nerfs, "poses": poses, "fallback": fallback, "renderer": renderer, "fill": fill}
     s = run_augment(data, out, params, demos=parse_range(demos), synth_kwargs=kwargs, workers=workers,
                     ray_address=ray, quiet=quiet)

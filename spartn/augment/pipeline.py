@@ -4,7 +4,7 @@ For every step k of the augmentation window and i = 1..N_aug (all i at once, vec
 
     ε        ~ NoiseDist(SE(3))                          (Eq. 7; for HA see below)
     T_world_eetilde = T_world_ee_k @ ε                   (line 13)
-    ã_k      = ε⁻¹ @ a_k, gripper copied                 (line 14, Eq. 6)
+    ã_k      = ε⁻¹ @ a_k, gripper copied                 (line 14, Eq. 6; other rules: spartn.augment.labels)
     T_world_camtilde = T_world_eetilde @ T_ee_cam        (line 15)
     Ĩ_k      = render(state, T_world_camtilde)           (lines 16–17, the synthesizer)
     Ĩ_k      = ¬M ⊙ Ĩ_k + M ⊙ I_k                        (line 19, §3.3 splice)
@@ -32,10 +32,10 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from spartn.augment.labels import LABEL_RULES, label_at_step
 from spartn.data import CameraInfo, Demo
 from spartn.geometry import (
     clip_action,
-    corrective_action,
     decode_action,
     encode_action,
     invert,
@@ -61,9 +61,17 @@ class AugmentParams:
     seed: int = 0
     #: Frame ε acts in (module docstring): "ee", "cam", "hand" or [x, y, z] metres in the ee frame.
     pivot: str | tuple[float, float, float] = "ee"
+    #: Corrective label rule (:mod:`spartn.augment.labels`): "paper" (Eq. 6), "future" or "deadline".
+    label: str = "paper"
+    #: ``future``'s K: the demo pose K steps ahead.
+    label_k: int = 3
 
     def __post_init__(self):
         self.pivot = resolve_pivot(self.pivot)
+        if self.label not in LABEL_RULES:
+            raise ValueError(f"label {self.label!r}: choose one of {', '.join(LABEL_RULES)}")
+        if self.label_k < 1:
+            raise ValueError(f"label_k must be >= 1, got {self.label_k}")
 
     def to_attrs(self) -> dict:
         d = asdict(self)
@@ -139,11 +147,14 @@ def augment_demo(
     pivot, beta = ("cam", 0.0) if synth.rotation_only else (params.pivot, params.beta)
     T_ee_pivot = pivot_transform(pivot, camera.T_ee_cam)
     T_pivot_ee = invert(T_ee_pivot)
+    static = demo.static_window()
+    grasp_step = int(static[-1]) + 1 if len(static) else len(demo)
     for k in steps:
         eps = T_ee_pivot @ sample_noise(rng, params.n_aug, params.alpha, beta) @ T_pivot_ee
         T_world_eetilde = perturb(demo.T_world_ee[k], eps)
         T_ee_eedes, gripper = decode_action(demo.actions[k], action_scale)
-        label = encode_action(corrective_action(eps, T_ee_eedes), np.full(params.n_aug, gripper), action_scale)
+        T_label = label_at_step(params.label, eps, demo.T_world_ee, T_ee_eedes, int(k), grasp_step, params.label_k)
+        label = encode_action(T_label, np.full(params.n_aug, gripper), action_scale)
         label, was_clipped = clip_action(label)
         clipped += int(was_clipped.sum())
         rendered = synth.render(state, T_world_eetilde @ camera.T_ee_cam)

@@ -115,6 +115,9 @@ def _augment_key(aug_cfg: dict, synth: str) -> dict:
         key.pop("renderer", None)  # only the NeRF synthesizer has a renderer to choose
     if synth != "homography" or key.get("ha_fill", "black") == "black":
         key.pop("ha_fill", None)  # only HA fills out-of-view pixels; the default keys like older runs
+    if key.get("label", "paper") == "paper":  # the paper's rule keys like runs made before label rules existed
+        key.pop("label", None)
+        key.pop("label_k", None)
     return key
 
 
@@ -309,6 +312,8 @@ def run_experiment(
                 steps=tuple(aug_cfg["window"]),
                 seed=int(aug_cfg["seed"]),
                 pivot=aug_cfg.get("pivot", "ee"),
+                label=aug_cfg.get("label", "paper"),
+                label_k=int(aug_cfg.get("label_k", 3)),
             )
             s = augment(
                 demos_path,

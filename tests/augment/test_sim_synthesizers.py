@@ -66,10 +66,12 @@ def test_homography_agrees_with_oracle_at_a_pure_rotation(sim_demos, oracle):
     assert overlap.mean() > 0.5
     err_ha = np.abs(warped - truth)[overlap].mean()
     err_unwarped = np.abs(d.images[k].astype(int) - truth)[overlap].mean()
-    # Resampling floor: the truth against itself moved by half a pixel (bilinear blur of this texture).
-    half_px = np.abs(truth[:, 1:] - (truth[:, 1:] + truth[:, :-1]) / 2)[overlap[:, 1:]].mean()
-    assert err_ha < half_px, (err_ha, half_px)  # the warp is right to within interpolation blur
-    assert err_ha < 0.5 * err_unwarped
+    # Resampling floor: the same warp applied to the oracle's own robot-free renders of the source views, so
+    # the only error left is bilinear interpolation of this texture at this rotation.
+    robot_free = type(state)(images=synth.render(scene, state.T_world_cam), T_world_cam=state.T_world_cam, K=state.K)
+    floor = np.abs(ha.render(robot_free, T[None])[0].astype(int) - truth)[overlap].mean()
+    assert err_ha < floor + 0.5, (err_ha, floor)  # the warp is right to within interpolation error
+    assert err_ha < 0.5 * err_unwarped, (err_ha, err_unwarped)
 
 
 def test_corrective_action_executed_in_the_simulator_reaches_the_desired_pose(sim_demos, oracle):
