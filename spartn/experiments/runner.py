@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import time
 from dataclasses import dataclass
@@ -135,6 +136,14 @@ RECIPE_KEYS = ("ema", "lr_schedule")
 
 def _recipe(tr: dict) -> dict:
     return {k: tr[k] for k in RECIPE_KEYS if k in tr}
+
+
+def trials_per_object(ev: dict, n_objects: int) -> int:
+    """Trials per object of one evaluation set: ``⌈episodes / n_objects⌉`` when the profile budgets ``episodes``
+    per set (DESIGN §5: >= 100 per set per seed, whatever the set's size), else its ``trials``."""
+    if "episodes" in ev:
+        return max(1, math.ceil(int(ev["episodes"]) / max(1, n_objects)))
+    return int(ev["trials"])
 
 
 def _train_job(job: dict) -> str:
@@ -421,6 +430,8 @@ def run_experiment(
             limit = int(ev.get("max_objects", 0))
             # A limited set is the first `limit` objects (fixed order): every method sees the same ones.
             objects = set_name if not limit else resolve_objects(set_name)[:limit]
+            n_objects = len(resolve_objects(set_name))
+            trials = trials_per_object(ev, min(n_objects, limit) if limit else n_objects)
             for m in methods:
                 for seed in seeds:
                     unit = out / "eval" / m.name / f"seed_{seed}" / set_name
@@ -428,7 +439,7 @@ def run_experiment(
                     job = {
                         "checkpoint": ckpt,
                         "objects": objects,
-                        "trials": int(ev["trials"]),
+                        "trials": trials,
                         "seed": int(ev["seed"]),
                         "out": str(unit),
                         "videos": int(ev.get("videos", 0)) if seed == seeds[0] else 0,
