@@ -484,6 +484,9 @@ def train_cmd(
     device: Annotated[str | None, typer.Option(help="torch device (default cpu).")] = None,
     ckpt_every: Annotated[int, typer.Option(help="Checkpoint every K steps.")] = 1000,
     proprio: Annotated[bool, typer.Option("--proprio", help="Also feed T_world_ee to the head.")] = False,
+    time_input: Annotated[bool, typer.Option("--time-input/--no-time-input",
+                                             help="Feed the remaining time max(H - t, 1)/H to the head.")] = False,
+    horizon: Annotated[int, typer.Option(help="H of the time input (GA-DDPG: 20 steps).")] = 20,
     threads: Annotated[int, typer.Option(help="torch threads while training (0: torch's default).")] = 1,
     quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
 ):
@@ -496,7 +499,8 @@ def train_cmd(
     try:
         cfg = TrainConfig(data=data, aug=aug, encoder=encoder, loss=loss, steps=steps, batch=batch, lr=lr, seed=seed,
                           out=out, image_aug=image_aug, weights=weights, resume=resume, device=device,
-                          quiet=quiet, ckpt_every=ckpt_every, proprio=proprio, threads=threads or None)
+                          quiet=quiet, ckpt_every=ckpt_every, proprio=proprio, time_input=time_input,
+                          horizon=horizon, threads=threads or None)
         ckpt = train(cfg)
     except ValueError as err:
         if type(err).__name__ == "DatasetError":
@@ -545,6 +549,9 @@ def dagger_cmd(
     lr: Annotated[float, typer.Option(help="Adam learning rate.")] = 5e-4,
     seed: Annotated[int, typer.Option(help="Seed of training and of the rollout scenes.")] = 0,
     init_policy: Annotated[Path | None, typer.Option(help="Start from this BC checkpoint instead of training.")] = None,
+    time_input: Annotated[bool, typer.Option("--time-input/--no-time-input",
+                                             help="Policies get the remaining time max(H - t, 1)/H.")] = False,
+    horizon: Annotated[int, typer.Option(min=1, help="H of the time input.")] = 20,
     quiet: Annotated[bool, typer.Option(help="No progress bars.")] = False,
 ):
     """DAgger (the paper's online baseline): roll out, relabel with the expert, aggregate, retrain."""
@@ -560,7 +567,7 @@ def dagger_cmd(
         raise SpartnInputError(f"{init_policy}: no such file")
     cfg = DaggerConfig(data=data, out=out, objects=objects, rounds=rounds, episodes_per_round=episodes_per_round,
                        steps=steps, encoder=encoder, loss=loss, batch=batch, lr=lr, seed=seed,
-                       init_policy=init_policy, quiet=quiet)
+                       init_policy=init_policy, time_input=time_input, horizon=horizon, quiet=quiet)
     summary = dagger(cfg)
     for r in summary["rounds"]:
         rate = r.get("rollout_success")

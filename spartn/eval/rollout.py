@@ -5,12 +5,14 @@ The output of Algorithm 1 (a trained policy) is judged here. Every trial's scene
 primitive :func:`rollout_episode`, which can relabel every visited state with the expert.
 
 A *policy* is any object with ``act(image uint8 (H, W, 3), T_world_ee (4, 4)) -> (7,)`` normalised action
-(DESIGN §2) and optionally ``reset()``. ``"expert"`` and ``"random"`` are built in; any other string is a
-checkpoint path loaded with ``spartn.policy.Policy.load``.
+(DESIGN §2) and optionally ``reset()``; if ``act`` takes a ``step`` argument it gets the step index within the
+episode (0 at reset), which a policy with the remaining-time input needs. ``"expert"`` and ``"random"`` are
+built in; any other string is a checkpoint path loaded with ``spartn.policy.Policy.load``.
 """
 
 from __future__ import annotations
 
+import inspect
 import json
 import os
 import zlib
@@ -52,7 +54,7 @@ class RandomPolicy:
     def reset(self, seed: int | None = None) -> None:
         self.rng = np.random.default_rng(self.seed if seed is None else seed)
 
-    def act(self, image: np.ndarray, T_world_ee: np.ndarray) -> np.ndarray:
+    def act(self, image: np.ndarray, T_world_ee: np.ndarray, step: int | None = None) -> np.ndarray:
         return self.rng.uniform(-1.0, 1.0, 7)
 
 
@@ -71,7 +73,7 @@ class ExpertPolicy:
     def reset(self, seed: int | None = None) -> None:
         self.expert.reset()
 
-    def act(self, image: np.ndarray, T_world_ee: np.ndarray) -> np.ndarray:
+    def act(self, image: np.ndarray, T_world_ee: np.ndarray, step: int | None = None) -> np.ndarray:
         if self.scene is None:
             raise RuntimeError("ExpertPolicy.act needs bind_scene(scene) first")
         return self.expert.act(self.scene)
@@ -104,12 +106,22 @@ def _reset_policy(policy, seed: int) -> None:
         reset()
 
 
+def _takes_step(policy) -> bool:
+    """Whether ``policy.act`` accepts ``step=`` (policies written before the time input do not)."""
+    try:
+        params = inspect.signature(policy.act).parameters.values()
+    except (TypeError, ValueError):
+        return False
+    return any(p.name == "step" or p.kind is inspect.Parameter.VAR_KEYWORD for p in params)
+
+
 def rollout_episode(scene, policy, max_steps: int = 40, expert=None, record_images: bool = True) -> EpisodeRecord:
     """Run ``policy`` from the scene's current (freshly reset) state until it grasps or ``max_steps`` pass.
 
     Args:
         scene: a reset :class:`spartn.sim.scene.GraspScene`.
-        policy: ``act(image, T_world_ee) -> (7,)``; bound to the scene first if it has ``bind_scene``.
+        policy: ``act(image, T_world_ee[, step=t]) -> (7,)``; bound to the scene first if it has ``bind_scene``.
+            ``step`` is the number of actions taken so far in this episode.
         max_steps: episode cap (DESIGN §5: 40, twice the expert's ~20).
         expert: optional :class:`spartn.sim.expert.Expert`; its action at every visited state is recorded
             in ``expert_actions`` (DAgger's relabelling).
@@ -124,11 +136,13 @@ def rollout_episode(scene, policy, max_steps: int = 40, expert=None, record_imag
     H, W = scene.config.height, scene.config.width
     images, poses, actions, labels, qpos = [], [], [], [], []
     done = False
+    takes_step = _takes_step(policy)
     while not done and len(actions) < max_steps:
         image, T_world_ee = scene.observe()
         if expert is not None:
             labels.append(expert.act(scene))
-        action = np.asarray(policy.act(image, T_world_ee), dtype=np.float64).reshape(7)
+        raw = policy.act(image, T_world_ee, step=len(actions)) if takes_step else policy.act(image, T_world_ee)
+        action = np.asarray(raw, dtype=np.float64).reshape(7)
         if record_images:
             images.append(image)
         poses.append(T_world_ee)

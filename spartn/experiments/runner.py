@@ -193,6 +193,11 @@ def run_experiment(
     (out / "config.json").write_text(json.dumps(config, indent=2))
     cache = Cache(out, force)
     exp, col, aug_cfg, tr, ev = (config[k] for k in ("experiment", "collect", "augment", "train", "eval"))
+    # The remaining-time input joins the policy jobs (and so their cache keys) only when on: runs made before the
+    # option existed, or with it off, keep their caches.
+    time_input = {"time_input": True, "horizon": int(tr.get("horizon", 20))} if tr.get("time_input") else {}
+    if not time_input:
+        tr = {k: v for k, v in tr.items() if k not in ("time_input", "horizon")}
     workers = workers or int(exp.get("workers", 1))
     methods = [parse_method(m) for m in config["methods"]["run"]]
     seeds = list(exp["seeds"])
@@ -345,6 +350,7 @@ def run_experiment(
                     "out": str(policy_dir(m, seed)),
                     "image_aug": m.image_aug,
                     "quiet": True,
+                    **time_input,
                 }
                 aug_key = _augment_key(aug_cfg, m.synthesizer) if aug else None
                 paths = {k: os.path.relpath(job[k], out) if job[k] else None for k in ("data", "aug", "out")}
@@ -390,6 +396,7 @@ def run_experiment(
             "seed": int(seed),
             "init_policy": init,
             "quiet": True,
+            **time_input,
         }
 
     timed("train", train_stage)

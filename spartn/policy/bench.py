@@ -26,6 +26,7 @@ def _random_set(n: int, size: int, rng: np.random.Generator) -> SampleSet:
         images=torch.from_numpy(rng.integers(0, 256, (n, size, size, 3), dtype=np.uint8)),
         actions=torch.from_numpy(actions.astype(np.float32)),
         T_world_ee=torch.eye(4).repeat(n, 1, 1),
+        steps=torch.from_numpy(np.arange(n, dtype=np.int64) % 20),
     )
 
 

@@ -3,6 +3,10 @@
 Both sets are DESIGN §3 files read with :func:`spartn.data.load_demos` (validated). Images stay uint8
 tensors in memory (N×96×96×3 = 27 kB a sample, so 100k samples ≈ 2.8 GB), which makes sampling a
 mini-batch one gather. Mini-batches mix the two sets with equal probability (paper §3.4).
+
+Every sample also carries its step index t within its episode, for the optional remaining-time input
+(GA-DDPG's ``use_time``): a demonstration's or a DAgger rollout's own index, an augmented sample's
+``source_step`` (the step of the demo state it perturbs).
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ class SampleSet:
     images: torch.Tensor  # (N, H, W, 3) uint8
     actions: torch.Tensor  # (N, 7) float32, normalised
     T_world_ee: torch.Tensor  # (N, 4, 4) float32
+    steps: torch.Tensor  # (N,) int64, step index within the episode (see :func:`demo_steps`)
 
     def __len__(self) -> int:
         return int(self.actions.shape[0])
@@ -34,16 +39,27 @@ class SampleSet:
         demos = [d for d in demos if len(d) > 0]
         if not demos:
             H, W = image_size or (0, 0)
-            return cls(torch.zeros((0, H, W, 3), dtype=torch.uint8), torch.zeros((0, 7)), torch.zeros((0, 4, 4)))
+            return cls(torch.zeros((0, H, W, 3), dtype=torch.uint8), torch.zeros((0, 7)), torch.zeros((0, 4, 4)),
+                       torch.zeros((0,), dtype=torch.int64))
         images = torch.from_numpy(np.ascontiguousarray(np.concatenate([d.images for d in demos]), dtype=np.uint8))
         actions = torch.from_numpy(np.concatenate([d.actions for d in demos]).astype(np.float32))
         poses = torch.from_numpy(np.concatenate([d.T_world_ee for d in demos]).astype(np.float32))
-        return cls(images, actions, poses)
+        steps = torch.from_numpy(np.concatenate([demo_steps(d) for d in demos]))
+        return cls(images, actions, poses, steps)
 
     def take(self, index: torch.Tensor) -> SampleSet:
         """The samples at (B,) ``index``; numpy's gather (one memcpy per row) is ~10× torch's for uint8."""
         i = np.asarray(index, dtype=np.int64)
-        return SampleSet(*(torch.from_numpy(t.numpy()[i]) for t in (self.images, self.actions, self.T_world_ee)))
+        return SampleSet(*(torch.from_numpy(t.numpy()[i]) for t in (self.images, self.actions, self.T_world_ee,
+                                                                      self.steps)))
+
+
+def demo_steps(demo: Demo) -> np.ndarray:
+    """(N,) int64 step index within the episode of each sample of ``demo``: ``source_step`` for augmented
+    samples (DESIGN §3), else the sample's own index (demonstrations and DAgger rollouts start at step 0)."""
+    if "source_step" in demo.extras:
+        return np.asarray(demo.extras["source_step"], dtype=np.int64).reshape(len(demo))
+    return np.arange(len(demo), dtype=np.int64)
 
 
 def _image_size(demos: Sequence[Demo]) -> tuple[int, int] | None:
@@ -164,7 +180,7 @@ class MixedSampler:
         flags = from_aug.numpy()
         parts = (self.original.take(idx[~from_aug]), self.augmented.take(idx[from_aug]))
         fields = []
-        for name in ("images", "actions", "T_world_ee"):
+        for name in ("images", "actions", "T_world_ee", "steps"):
             orig, aug = (getattr(p, name).numpy() for p in parts)
             dst = np.empty((self.batch, *orig.shape[1:]), dtype=orig.dtype)
             dst[~flags], dst[flags] = orig, aug

@@ -1,9 +1,10 @@
 """Real-time inference with a trained π (the policy of Algorithm 1, run in the benchmark or on a robot).
 
 ``Policy.load(path)`` rebuilds the network from the checkpoint alone (its :class:`PolicyConfig`) and
-``act(image, T_world_ee)`` returns the normalised 7-D action of DESIGN §2 — decode it with
+``act(image, T_world_ee, step=t)`` returns the normalised 7-D action of DESIGN §2 — decode it with
 :func:`spartn.geometry.decode_action` and the policy's ``action_scale``. This is what ``spartn eval
---policy PATH`` calls.
+--policy PATH`` calls. ``step`` (the step index within the episode) is required by a policy trained with
+the remaining-time input (``config.time_input``) and ignored otherwise.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ class CheckpointError(ValueError):
 
 
 class Policy:
-    """A trained BC policy in eval mode: ``act(image uint8 (H, W, 3), T_world_ee (4, 4)) -> (7,)``."""
+    """A trained BC policy in eval mode: ``act(image uint8 (H, W, 3), T_world_ee (4, 4), step=t) -> (7,)``."""
 
     def __init__(self, model: BCPolicy, action_scale: np.ndarray, path: Path | None = None, threads: int | None = 1):
         self.model = model.eval()
@@ -57,8 +58,9 @@ class Policy:
         """Start of an episode (the policy is memoryless)."""
 
     @torch.no_grad()
-    def predict(self, images: np.ndarray, T_world_ee: np.ndarray | None = None) -> np.ndarray:
-        """Batched :meth:`act`: (B, H, W, 3) uint8 (+ (B, 4, 4)) → (B, 7) normalised actions."""
+    def predict(self, images: np.ndarray, T_world_ee: np.ndarray | None = None,
+                steps: np.ndarray | None = None) -> np.ndarray:
+        """Batched :meth:`act`: (B, H, W, 3) uint8 (+ (B, 4, 4), + (B,) step indices) → (B, 7) normalised actions."""
         images = np.asarray(images)
         if images.dtype != np.uint8 or images.ndim != 4 or tuple(images.shape[1:]) != (*self.image_size, 3):
             raise ValueError(f"expected uint8 images (B, {self.image_size[0]}, {self.image_size[1]}, 3), "
@@ -70,15 +72,24 @@ class Policy:
             if T_world_ee is None:
                 raise ValueError("this policy uses proprioception: pass T_world_ee")
             T = torch.as_tensor(np.asarray(T_world_ee, dtype=np.float32), device=device).reshape(-1, 4, 4)
-        out = self.model(x, T)
+        t = None
+        if self.config.time_input:
+            if steps is None:
+                raise ValueError(f"this policy takes the remaining-time input (time_input, horizon "
+                                 f"{self.config.horizon}): pass the step index within the episode (step=/steps=)")
+            t = torch.as_tensor(np.asarray(steps, dtype=np.int64), device=device).reshape(-1)
+            if t.shape[0] != x.shape[0]:
+                raise ValueError(f"got {t.shape[0]} step indices for {x.shape[0]} images")
+        out = self.model(x, T, t)
         pose = out.pose.double().cpu().numpy()
         grip = np.where(out.gripper_logit.cpu().numpy() > 0.0, GRIPPER_CLOSE, GRIPPER_OPEN)  # sigmoid > 0.5
         return np.concatenate([pose, grip[:, None]], axis=1)
 
-    def act(self, image: np.ndarray, T_world_ee: np.ndarray | None = None) -> np.ndarray:
-        """One control step: wrist image (H, W, 3) uint8 and pose (4, 4) → (7,) normalised action in [−1, 1].
+    def act(self, image: np.ndarray, T_world_ee: np.ndarray | None = None, step: int | None = None) -> np.ndarray:
+        """One control step: wrist image (H, W, 3) uint8, pose (4, 4) and the step index t within the episode
+        (0 at reset; needed when ``config.time_input``) → (7,) normalised action in [−1, 1].
 
         Pose dims are the tanh head's output; the gripper dim is +1 (close) if σ(logit) > 0.5 else −1.
         """
         T = None if T_world_ee is None else np.asarray(T_world_ee)[None]
-        return self.predict(np.asarray(image)[None], T)[0]
+        return self.predict(np.asarray(image)[None], T, None if step is None else np.asarray([step]))[0]

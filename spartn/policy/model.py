@@ -36,6 +36,11 @@ class PolicyConfig:
     head_hidden: tuple[int, ...] = (512, 512)
     #: feed T_world_ee (translation + first two rotation columns, 9 numbers) to the head; off as in the paper.
     proprio: bool = False
+    #: feed the remaining-time scalar max(horizon − t, 1) / horizon to the head (GA-DDPG's ``use_time``), t
+    #: the step index within the episode; off as in the paper (RGB only). Old checkpoints load as False.
+    time_input: bool = False
+    #: the horizon H of the time input (GA-DDPG's 20-step expert).
+    horizon: int = 20
 
     def __post_init__(self):
         if self.encoder not in ENCODERS:
@@ -44,6 +49,10 @@ class PolicyConfig:
         self.conv_channels = tuple(int(c) for c in self.conv_channels)
         self.conv_fc = tuple(int(c) for c in self.conv_fc)
         self.head_hidden = tuple(int(c) for c in self.head_hidden)
+        self.time_input = bool(self.time_input)
+        self.horizon = int(self.horizon)
+        if self.horizon < 1:
+            raise ValueError(f"horizon must be at least 1 step, got {self.horizon}")
 
     def to_dict(self) -> dict:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
@@ -128,6 +137,15 @@ def proprio_features(T_world_ee: torch.Tensor) -> torch.Tensor:
     return torch.cat([T_world_ee[:, :3, 3], T_world_ee[:, :3, 0], T_world_ee[:, :3, 1]], dim=1)
 
 
+def remaining_time(steps: torch.Tensor, horizon: int) -> torch.Tensor:
+    """(B,) step indices t within the episode → (B, 1) ``max(H − t, 1) / H`` in (0, 1] (GA-DDPG's time input).
+
+    Example: with H = 20, t = 0 → 1.0, t = 15 → 0.25, t ≥ 19 → 0.05.
+    """
+    steps = torch.as_tensor(steps).reshape(-1).double()
+    return (torch.clamp(horizon - steps, min=1.0) / horizon).float()[:, None]
+
+
 @dataclass
 class PolicyOutput:
     pose: torch.Tensor  # (B, 6) normalised pose action in [-1, 1]
@@ -135,7 +153,7 @@ class PolicyOutput:
 
 
 class BCPolicy(nn.Module):
-    """π(I, T_world_ee) → (normalised 6-D pose action, gripper logit).
+    """π(I, T_world_ee[, t]) → (normalised 6-D pose action, gripper logit).
 
     ``forward`` takes uint8 images (B, H, W, 3) — the dataset's and the camera's format — so inference
     and training share one preprocessing path.
@@ -145,7 +163,7 @@ class BCPolicy(nn.Module):
         super().__init__()
         self.config = cfg
         self.encoder = build_encoder(cfg, weights)
-        n_in = self.encoder.out_dim + (9 if cfg.proprio else 0)
+        n_in = self.encoder.out_dim + (9 if cfg.proprio else 0) + (1 if cfg.time_input else 0)
         layers = []
         for width in cfg.head_hidden:
             layers += [nn.Linear(n_in, width), nn.ReLU(inplace=True)]
@@ -159,17 +177,24 @@ class BCPolicy(nn.Module):
         """(B, H, W, 3) uint8 → (B, 3, H, W) float in [0, 1]."""
         return images.permute(0, 3, 1, 2).float().div_(255.0)
 
-    def forward_float(self, x: torch.Tensor, T_world_ee: torch.Tensor | None = None) -> PolicyOutput:
-        """x: (B, 3, H, W) float in [0, 1] (after image augmentation); T_world_ee (B, 4, 4) if proprio."""
+    def forward_float(self, x: torch.Tensor, T_world_ee: torch.Tensor | None = None,
+                      steps: torch.Tensor | None = None) -> PolicyOutput:
+        """x: (B, 3, H, W) float in [0, 1] (after image augmentation); T_world_ee (B, 4, 4) if proprio;
+        steps (B,) step indices within the episode if time_input."""
         z = self.encoder(x)
         if self.config.proprio:
             if T_world_ee is None:
                 raise ValueError("this policy was built with proprio=True and needs T_world_ee")
             z = torch.cat([z, proprio_features(T_world_ee.to(z))], dim=1)
+        if self.config.time_input:
+            if steps is None:
+                raise ValueError("this policy was built with time_input=True and needs the step index")
+            z = torch.cat([z, remaining_time(steps, self.config.horizon).to(z)], dim=1)
         h = self.trunk(z)
         return PolicyOutput(torch.tanh(self.pose_head(h)), self.gripper_head(h).squeeze(-1))
 
-    def forward(self, images: torch.Tensor, T_world_ee: torch.Tensor | None = None) -> PolicyOutput:
-        return self.forward_float(self.preprocess(images), T_world_ee)
+    def forward(self, images: torch.Tensor, T_world_ee: torch.Tensor | None = None,
+                steps: torch.Tensor | None = None) -> PolicyOutput:
+        return self.forward_float(self.preprocess(images), T_world_ee, steps)
 
 

@@ -14,6 +14,7 @@ from scipy.spatial.transform import Rotation
 
 from spartn.data import load_demos
 from spartn.geometry import decode_action, invert
+from spartn.policy.data import demo_steps
 
 
 def action_errors(policy, data, batch: int = 256) -> dict:
@@ -22,8 +23,16 @@ def action_errors(policy, data, batch: int = 256) -> dict:
     images = np.concatenate([d.images for d in demos])
     labels = np.concatenate([d.actions for d in demos]).astype(np.float64)
     poses = np.concatenate([d.T_world_ee for d in demos])
-    pred = np.concatenate([policy.predict(images[i:i + batch], poses[i:i + batch] if policy.config.proprio else None)
-                           for i in range(0, len(images), batch)])
+    steps = np.concatenate([demo_steps(d) for d in demos])
+    uses_time = getattr(policy.config, "time_input", False)
+
+    def predict(i: int) -> np.ndarray:
+        j = slice(i, i + batch)
+        if uses_time:
+            return policy.predict(images[j], poses[j] if policy.config.proprio else None, steps=steps[j])
+        return policy.predict(images[j], poses[j] if policy.config.proprio else None)
+
+    pred = np.concatenate([predict(i) for i in range(0, len(images), batch)])
     T_pred, _ = decode_action(pred, meta.action_scale)
     T_label, _ = decode_action(labels, meta.action_scale)
     # Angle of the rotation between the predicted and the labelled desired orientation.

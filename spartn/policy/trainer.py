@@ -58,6 +58,9 @@ class TrainConfig:
     freeze_fraction: float = 0.2
     gripper_weight: float = 1.0
     proprio: bool = False
+    #: remaining-time input max(horizon − t, 1) / horizon (GA-DDPG's ``use_time``); stored in the checkpoint.
+    time_input: bool = False
+    horizon: int = 20
     head_hidden: tuple[int, ...] = (512, 512)
     #: conv encoder widths (App. D.1 gives the layer counts, not the widths).
     conv_channels: tuple[int, ...] = (16, 32, 64, 128)
@@ -80,6 +83,8 @@ class TrainConfig:
             raise ValueError("p_aug must be in [0, 1] and freeze_fraction in [0, 1)")
         if self.lr <= 0:
             raise ValueError(f"lr must be positive, got {self.lr}")
+        if self.horizon < 1:
+            raise ValueError(f"horizon must be at least 1 step, got {self.horizon}")
         self.head_hidden = tuple(int(h) for h in self.head_hidden)
         self.conv_channels = tuple(int(c) for c in self.conv_channels)
         self.conv_fc = tuple(int(c) for c in self.conv_fc)
@@ -130,7 +135,8 @@ def _batch_loss(model, batch: SampleSet, scale: torch.Tensor, cfg: TrainConfig, 
     x = BCPolicy.preprocess(batch.images.to(device))
     if augment is not None:
         x = augment(x)
-    out = model.forward_float(x, batch.T_world_ee.to(device) if cfg.proprio else None)
+    out = model.forward_float(x, batch.T_world_ee.to(device) if cfg.proprio else None,
+                              batch.steps.to(device) if cfg.time_input else None)
     return bc_loss(out.pose, out.gripper_logit, batch.actions.to(device), scale, cfg.loss, cfg.gripper_weight)
 
 
@@ -209,7 +215,8 @@ def _torch_settings(threads: int | None):
 
 def build_policy(cfg: TrainConfig, image_size: tuple[int, int]) -> BCPolicy:
     pcfg = PolicyConfig(encoder=cfg.encoder, image_size=tuple(image_size), head_hidden=cfg.head_hidden,
-                        conv_channels=cfg.conv_channels, conv_fc=cfg.conv_fc, proprio=cfg.proprio)
+                        conv_channels=cfg.conv_channels, conv_fc=cfg.conv_fc, proprio=cfg.proprio,
+                        time_input=cfg.time_input, horizon=cfg.horizon)
     return BCPolicy(pcfg, weights=cfg.weights)
 
 
@@ -313,7 +320,7 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
 
 def _check_resumable(ckpt: dict, cfg: TrainConfig) -> None:
     old = ckpt.get("train_config", {})
-    for key in ("encoder", "loss", "batch", "proprio", "seed"):
+    for key in ("encoder", "loss", "batch", "proprio", "time_input", "horizon", "seed"):
         if key in old and old[key] != getattr(cfg, key) and not (
             isinstance(old[key], list) and tuple(old[key]) == getattr(cfg, key)
         ):

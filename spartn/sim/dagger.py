@@ -42,6 +42,9 @@ class DaggerConfig:
     lr: float = 5e-4
     seed: int = 0
     max_steps: int = 40
+    #: the remaining-time input of every policy this run trains (:class:`spartn.policy.TrainConfig`).
+    time_input: bool = False
+    horizon: int = 20
     #: start from this BC checkpoint instead of training round 0.
     init_policy: str | Path | None = None
     quiet: bool = False
@@ -63,7 +66,9 @@ def relabelled_demo(record, name: str, object_name: str | None = None) -> Demo |
     """An :class:`EpisodeRecord` → a :class:`Demo` of the states the policy visited and the expert's labels.
 
     Each visited state (image, T_world_ee) is paired with the expert's re-planned action from that state,
-    clipped to [−1, 1]. Returns None for an episode with no labelled state.
+    clipped to [−1, 1]. Returns None for an episode with no labelled state. Sample k is the rollout's step k
+    (the demo starts at the episode's first step), so its index in the demo is the step index that the
+    remaining-time input trains on (:func:`spartn.policy.data.demo_steps`).
     """
     if record.expert_actions is None:
         return None
@@ -144,7 +149,7 @@ def dagger(config: DaggerConfig) -> dict:
     def bc(round_dir: Path, extra) -> Path:
         tc = TrainConfig(data=cfg.data, out=round_dir, encoder=cfg.encoder, loss=cfg.loss, steps=cfg.steps,
                          batch=cfg.batch, lr=cfg.lr, seed=cfg.seed, quiet=cfg.quiet, extra=extra,
-                         ckpt_every=max(cfg.steps, 1))
+                         ckpt_every=max(cfg.steps, 1), time_input=cfg.time_input, horizon=cfg.horizon)
         return train(tc)
 
     rounds = []

@@ -21,6 +21,15 @@ def test_bundled_profiles_load_and_name_known_methods(name):
     assert config["augment"]["alpha"] == 0.2 and config["augment"]["beta"] == 0.003
 
 
+@pytest.mark.parametrize("name", PROFILES)
+def test_every_profile_says_whether_the_time_input_is_on(name):
+    train = load_profile(name)["train"]
+    assert isinstance(train["time_input"], bool) and train["horizon"] == 20
+    if name in ("quick", "paper-lite"):
+        assert train["time_input"] is False  # off until measured on the new benchmark (issue 16)
+    assert load_profile(name, ["train.time_input=true"])["train"]["time_input"] is True
+
+
 def test_paper_lite_has_every_method_and_three_seeds():
     config = load_profile("paper-lite")
     names = set(config["methods"]["run"])
