@@ -71,16 +71,24 @@ def validate(file: Annotated[Path, typer.Argument(help="A DESIGN §3 dataset (or
 def info(
     file: Annotated[Path, typer.Argument(help="A DESIGN §3 dataset.")],
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")] = False,
+    actions: Annotated[bool, typer.Option("--actions", help=(
+        "Also the per-step rotation (deg) and translation (mm) of the actions, median/p90/max over "
+        "open-gripper steps; on an augmented file the labels' and the perturbations'."))] = False,
 ):
-    """Summarise a dataset: demos, steps, image size, success rate, objects."""
+    """Summarise a dataset: demos, steps, image size, success rate, objects (and, with --actions, its actions)."""
     from rich.console import Console
     from rich.table import Table
 
     from spartn.data import validate as validate_file
 
     s = validate_file(file)
+    stats = None
+    if actions:
+        from spartn.data.stats import action_stats
+
+        stats = action_stats(file)
     if as_json:
-        typer.echo(json.dumps({k: v for k, v in s.items()}, default=str))
+        typer.echo(json.dumps({**s, **({"action_stats": stats} if stats else {})}, default=str))
         return
     table = Table(title=str(file), show_header=False)
     rate = "unknown" if s["success_rate"] is None else f"{100 * s['success_rate']:.1f}%"
@@ -98,6 +106,11 @@ def info(
     for k, v in rows:
         table.add_row(k, v)
     Console().print(table)
+    if stats:
+        from spartn.data.stats import action_stats_heading, action_stats_table
+
+        typer.echo(action_stats_heading(stats))
+        Console().print(action_stats_table(stats))
 
 
 @app.command("export-transforms")
