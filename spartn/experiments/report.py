@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from spartn.experiments.stats import mean_se, paired_bootstrap, validity_gate
+
 SET_TITLES = {"heldout-ood": "held-out OOD (paper: YCB)", "heldout-id": "held-out ID (paper: ShapeNet)"}
 
 
@@ -30,8 +32,44 @@ def aggregate(out: Path, methods, seeds, sets) -> dict:
             rates = [float(r["success_rate"]) for r in _eval_results(out, m, seeds, set_name)]
             if not rates:
                 continue
-            se = float(np.std(rates, ddof=1) / np.sqrt(len(rates))) if len(rates) > 1 else 0.0
-            table.setdefault(m.name, {})[set_name] = {"mean": float(np.mean(rates)), "se": se, "seeds": rates}
+            mean, se = mean_se(rates)
+            table.setdefault(m.name, {})[set_name] = {"mean": mean, "se": se, "seeds": rates}
+    return table
+
+
+def _episodes(out: Path, name: str, seed, set_name: str) -> dict | None:
+    """``{(object, trial): (scene seed, success)}`` of one evaluation, None if it was not run."""
+    path = out / "eval" / name / f"seed_{seed}" / set_name / "results.json"
+    if not path.exists():
+        return None
+    return {(t["object"], int(t["trial"])): (t.get("seed"), bool(t["success"]))
+            for t in json.loads(path.read_text()).get("trials", [])}
+
+
+def paired_vs_bc(out: Path, methods, seeds, sets, baseline: str = "bc") -> dict:
+    """``{method: {set: paired_bootstrap(...)}}``: each method's paired difference to BC (DESIGN §5).
+
+    Pairs are (policy seed, episode): the seeds both were evaluated with, and the episodes (object, trial) both
+    ran, which must have the same scene seed (``trial_seed``), else the set is left out for that method.
+    """
+    table: dict = {}
+    for m in methods:
+        if m.name == baseline:
+            continue
+        for set_name in sets:
+            rows_m, rows_b = [], []
+            for seed in seeds:
+                em, eb = _episodes(out, m.name, seed, set_name), _episodes(out, baseline, seed, set_name)
+                if not em or not eb:
+                    continue
+                keys = sorted(set(em) & set(eb))
+                if len(keys) != len(em) or len(keys) != len(eb) or any(em[k][0] != eb[k][0] for k in keys):
+                    break  # different scenes: not a paired comparison
+                rows_m.append([em[k][1] for k in keys])
+                rows_b.append([eb[k][1] for k in keys])
+            else:
+                if rows_m and len({len(r) for r in rows_m}) == 1:
+                    table.setdefault(m.name, {})[set_name] = paired_bootstrap(rows_m, rows_b)
     return table
 
 
@@ -128,7 +166,55 @@ def _fmt(cell: dict | None) -> str:
     return f"{100 * cell['mean']:.1f} ± {100 * cell['se']:.1f}"
 
 
-def markdown_tables(table: dict, methods, sets, config: dict, timings: dict, diagnostics: list[str] = ()) -> str:
+def _delta(r: dict | None) -> str:
+    if not r:
+        return "—"
+    return f"{100 * r['mean']:+.1f} [{100 * r['ci_low']:+.1f}, {100 * r['ci_high']:+.1f}]"
+
+
+def paired_markdown(paired: dict, gate: dict | None, methods, sets) -> list[str]:
+    """The "Δ vs BC [95 % CI]" table and the validity gate (DESIGN §5), pass/fail per held-out set."""
+    rows = [m for m in methods if m.name in paired]
+    if not rows and gate is None:
+        return []
+    n_res = next((r["n_resamples"] for v in paired.values() for r in v.values()), 0)
+    lines = [
+        "",
+        "## Δ vs BC [95 % CI]",
+        "",
+        "Paired difference in success (points) to BC on the same scenes (policy seed s against BC's seed s, "
+        f"episode by episode); 95 % CI: hierarchical bootstrap over seeds, then episodes within each seed ({n_res:,} "
+        "resamples).",
+        "",
+        "| Method | " + " | ".join(f"Δ vs BC, {SET_TITLES.get(s, s)} [95 % CI]" for s in sets) + " |",
+        "|---|" + "---|" * len(sets),
+    ]
+    for m in rows:
+        lines.append(f"| {m.name} | " + " | ".join(_delta(paired[m.name].get(s)) for s in sets) + " |")
+    if gate is not None:
+        rules = [(r["method"], r["min_gain"]) for r in gate["rules"]]
+        lines += [
+            "",
+            "## Validity gate",
+            "",
+            "DESIGN §5, checked before any SPARTN claim: "
+            + " and ".join(f"{name} ≥ BC + {100 * g:.0f}" for name, g in rules)
+            + " points on each held-out set, each with a CI that excludes 0.",
+            "",
+            "| Set | " + " | ".join(f"{name} (≥ +{100 * g:.0f})" for name, g in rules) + " | gate |",
+            "|---|" + "---|" * (len(rules) + 1),
+        ]
+        for s, row in gate["sets"].items():
+            verdict = {True: "pass", False: "fail"}
+            cells = [f"{_delta(row[n] if row[n]['mean'] is not None else None)} {verdict[row[n]['pass']]}"
+                     for n, _ in rules]
+            lines.append(f"| {SET_TITLES.get(s, s)} | " + " | ".join(cells) + f" | **{verdict[row['pass']]}** |")
+        lines += ["", f"Gate: **{'PASS' if gate['pass'] else 'FAIL'}**"]
+    return lines
+
+
+def markdown_tables(table: dict, methods, sets, config: dict, timings: dict, diagnostics: list[str] = (),
+                    comparison: list[str] = ()) -> str:
     lines = [f"# spartn experiment: {config['experiment'].get('profile', '?')}", ""]
     seeds = config["experiment"]["seeds"]
     lines.append(
@@ -158,6 +244,7 @@ def markdown_tables(table: dict, methods, sets, config: dict, timings: dict, dia
         for a, b in pairs:
             lines.append(f"| {a} | without | {_fmt(table[a].get(s0))} |")
             lines.append(f"| {a} | with | {_fmt(table[b].get(s0))} |")
+    lines += list(comparison)
     lines += list(diagnostics)
     lines += ["", "## Where the time went", "", "| stage | wall seconds | what |", "|---|---|---|"]
     for stage, info in timings.items():
@@ -215,19 +302,27 @@ def write_report(out: Path, config: dict, methods, seeds, timings: dict, policy_
     out = Path(out)
     sets = list(config["eval"]["sets"])
     table = aggregate(out, methods, seeds, sets)
+    paired = paired_vs_bc(out, methods, seeds, sets)
+    for name, per_set in paired.items():
+        for set_name, r in per_set.items():
+            if set_name in table.get(name, {}):
+                table[name][set_name]["vs_bc"] = r
+    gate = validity_gate(paired, sets) if any(m.name == "bc" for m in methods) else None
     report = out / "report"
     report.mkdir(parents=True, exist_ok=True)
     capped = capped_failures(out, methods, seeds, sets)
     # Offline action error on DART's demos: states off the expert's path, labelled by the expert.
     data = next((p for p in (out / "collect" / "dart.hdf5", out / "collect" / "demos.hdf5") if p.exists()), None)
     errors = action_error_table(out, methods, seeds, data, policy_dir) if data is not None else {}
-    results = {"profile": config["experiment"].get("profile"), "methods": table, "timings": timings, "config": config,
+    results = {"profile": config["experiment"].get("profile"), "methods": table, "gate": gate, "timings": timings,
+               "config": config,
                "diagnostics": {"capped_failure_fraction": capped, "action_error": errors,
                                "action_error_data": data.name if data is not None else None}}
     diag = diagnostics_markdown(capped, errors, methods, sets, data.name if data is not None else "—")
     for name, text in (
         ("results.json", json.dumps(results, indent=2)),
-        ("results.md", markdown_tables(table, methods, sets, config, timings, diag)),
+        ("results.md", markdown_tables(table, methods, sets, config, timings, diag,
+                                       paired_markdown(paired, gate, methods, sets))),
     ):
         tmp = out / f"{name}.tmp-{os.getpid()}"
         tmp.write_text(text)
