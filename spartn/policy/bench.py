@@ -59,11 +59,11 @@ def bench_policy(
     images = rng.integers(0, 256, (act_calls + 10, H, W, 3), dtype=np.uint8)
     T = np.eye(4)
     for img in images[:10]:
-        policy.act(img, T)
+        policy.act(img, T, step=0)  # the step only matters to a checkpoint with the time input
     times = []
     for img in images[10:]:
         t0 = time.perf_counter()
-        policy.act(img, T)
+        policy.act(img, T, step=0)
         times.append(1e3 * (time.perf_counter() - t0))
     torch.set_num_threads(threads_before)
 
