@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from spartn.experiments.stats import mean_se, paired_bootstrap, validity_gate
+from spartn.experiments.stats import GATE, mean_se, paired_bootstrap, validity_gate
 
 SET_TITLES = {"heldout-ood": "held-out OOD (paper: YCB)", "heldout-id": "held-out ID (paper: ShapeNet)"}
 
@@ -206,8 +206,8 @@ def paired_markdown(paired: dict, gate: dict | None, methods, sets) -> list[str]
         ]
         for s, row in gate["sets"].items():
             verdict = {True: "pass", False: "fail"}
-            cells = [f"{_delta(row[n] if row[n]['mean'] is not None else None)} {verdict[row[n]['pass']]}"
-                     for n, _ in rules]
+            cells = [f"{_delta(row[n])} {verdict[row[n]['pass']]}" if row[n]["mean"] is not None
+                     else "not run or not paired: fail" for n, _ in rules]
             lines.append(f"| {SET_TITLES.get(s, s)} | " + " | ".join(cells) + f" | **{verdict[row['pass']]}** |")
         lines += ["", f"Gate: **{'PASS' if gate['pass'] else 'FAIL'}**"]
     return lines
@@ -307,7 +307,9 @@ def write_report(out: Path, config: dict, methods, seeds, timings: dict, policy_
         for set_name, r in per_set.items():
             if set_name in table.get(name, {}):
                 table[name][set_name]["vs_bc"] = r
-    gate = validity_gate(paired, sets) if any(m.name == "bc" for m in methods) else None
+    # The gate needs BC and at least one of its methods in the run (quick runs neither DAgger nor DART).
+    names = {m.name for m in methods}
+    gate = validity_gate(paired, sets) if "bc" in names and names & {n for n, _ in GATE} else None
     report = out / "report"
     report.mkdir(parents=True, exist_ok=True)
     capped = capped_failures(out, methods, seeds, sets)

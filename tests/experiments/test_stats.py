@@ -135,9 +135,35 @@ def test_report_pairs_episodes_by_seed_and_scene(tmp_path):
     md = "\n".join(paired_markdown(paired, gate, methods, ["heldout-ood"]))
     assert "| dagger | " + f"{100 * expected['mean']:+.1f} [{100 * expected['ci_low']:+.1f}, " in md
     assert "| dart |" not in md
-    assert "Gate: **FAIL**" in md and "dart (≥ +10)" in md
+    assert "Gate: **FAIL**" in md and "dart (≥ +10)" in md and "not run or not paired: fail" in md
     # The whole results.md keeps "mean ± SE" per cell and carries the comparison.
     table = {"bc": {"heldout-ood": {"mean": 0.25, "se": 0.083}}}
     text = markdown_tables(table, methods, ["heldout-ood"], load_profile("quick"), {},
                            comparison=paired_markdown(paired, gate, methods, ["heldout-ood"]))
     assert "| bc | RGB | 25.0 ± 8.3 |" in text and "## Δ vs BC [95 % CI]" in text and "## Validity gate" in text
+
+
+def test_write_report_puts_the_comparison_and_the_gate_in_results(tmp_path):
+    from spartn.experiments.report import write_report
+
+    config = load_profile("quick", ["methods.run=['bc','dart','dagger']", "eval.sets=['heldout-ood']"])
+    methods = [parse_method(n) for n in config["methods"]["run"]]
+    outcomes = {"bc": [0, 0, 1, 0, 0, 0], "dart": [1, 0, 1, 0, 1, 0], "dagger": [1, 1, 1, 1, 1, 1]}
+    for name, o in outcomes.items():
+        _write_eval(tmp_path, name, 0, "heldout-ood", o)
+    results = write_report(tmp_path, config, methods, [0], {}, policy_dir=lambda m, s: tmp_path / "none")
+    cell = results["methods"]["dagger"]["heldout-ood"]
+    assert cell["mean"] == 1.0 and cell["vs_bc"]["mean"] == pytest.approx(5 / 6)
+    assert "vs_bc" not in results["methods"]["bc"]["heldout-ood"]
+    gate = results["gate"]["sets"]["heldout-ood"]
+    assert gate["dagger"]["pass"] is True  # +83 points, every resample positive
+    # DART gains on 2 of 6 scenes: (4/6)^6 = 8.8 % of resamples draw neither, so the 2.5 % bound is exactly 0.
+    assert gate["dart"]["mean"] == pytest.approx(2 / 6) and gate["dart"]["ci_low"] == 0.0
+    assert gate["dart"]["pass"] is False and gate["pass"] is False and results["gate"]["pass"] is False
+    on_disk = json.loads((tmp_path / "results.json").read_text())
+    assert on_disk["gate"] == results["gate"]
+    assert "## Validity gate" in (tmp_path / "results.md").read_text()
+    # Without DAgger or DART in the run there is no gate to check.
+    bc_only = write_report(tmp_path, load_profile("quick"), [parse_method("bc")], [0], {},
+                           policy_dir=lambda m, s: tmp_path)
+    assert bc_only["gate"] is None
