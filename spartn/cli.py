@@ -71,16 +71,24 @@ def validate(file: Annotated[Path, typer.Argument(help="A DESIGN §3 dataset (or
 def info(
     file: Annotated[Path, typer.Argument(help="A DESIGN §3 dataset.")],
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")] = False,
+    actions: Annotated[bool, typer.Option("--actions", help=(
+        "Also the per-step rotation (deg) and translation (mm) of the actions, median/p90/max over "
+        "open-gripper steps; on an augmented file the labels' and the perturbations'."))] = False,
 ):
-    """Summarise a dataset: demos, steps, image size, success rate, objects."""
+    """Summarise a dataset: demos, steps, image size, success rate, objects (and, with --actions, its actions)."""
     from rich.console import Console
     from rich.table import Table
 
     from spartn.data import validate as validate_file
 
     s = validate_file(file)
+    stats = None
+    if actions:
+        from spartn.data.stats import action_stats
+
+        stats = action_stats(file)
     if as_json:
-        typer.echo(json.dumps({k: v for k, v in s.items()}, default=str))
+        typer.echo(json.dumps({**s, **({"action_stats": stats} if stats else {})}, default=str))
         return
     table = Table(title=str(file), show_header=False)
     rate = "unknown" if s["success_rate"] is None else f"{100 * s['success_rate']:.1f}%"
@@ -98,6 +106,11 @@ def info(
     for k, v in rows:
         table.add_row(k, v)
     Console().print(table)
+    if stats:
+        from spartn.data.stats import action_stats_heading, action_stats_table
+
+        typer.echo(action_stats_heading(stats))
+        Console().print(action_stats_table(stats))
 
 
 @app.command("export-transforms")
@@ -493,6 +506,9 @@ def train_cmd(
     device: Annotated[str | None, typer.Option(help="torch device (default cpu).")] = None,
     ckpt_every: Annotated[int, typer.Option(help="Checkpoint every K steps.")] = 1000,
     proprio: Annotated[bool, typer.Option("--proprio", help="Also feed T_world_ee to the head.")] = False,
+    time_input: Annotated[bool, typer.Option("--time-input/--no-time-input",
+                                             help="Feed the remaining time max(H - t, 1)/H to the head.")] = False,
+    horizon: Annotated[int, typer.Option(help="H of the time input (GA-DDPG: 20 steps).")] = 20,
     threads: Annotated[int, typer.Option(help="torch threads while training (0: torch's default).")] = 1,
     ema: Annotated[float, typer.Option(help="EMA decay of the weights per step (0 = off; e.g. 0.999).")] = 0.0,
     lr_schedule: Annotated[str, typer.Option(help="constant | cosine (decays to 0 at --steps).")] = "constant",
@@ -507,8 +523,8 @@ def train_cmd(
     try:
         cfg = TrainConfig(data=data, aug=aug, encoder=encoder, loss=loss, steps=steps, batch=batch, lr=lr, seed=seed,
                           out=out, image_aug=image_aug, weights=weights, resume=resume, device=device,
-                          quiet=quiet, ckpt_every=ckpt_every, proprio=proprio, threads=threads or None, ema=ema,
-                          lr_schedule=lr_schedule)
+                          quiet=quiet, ckpt_every=ckpt_every, proprio=proprio, time_input=time_input,
+                          horizon=horizon, threads=threads or None, ema=ema, lr_schedule=lr_schedule)
         ckpt = train(cfg)
     except ValueError as err:
         if type(err).__name__ == "DatasetError":
@@ -557,6 +573,9 @@ def dagger_cmd(
     lr: Annotated[float, typer.Option(help="Adam learning rate.")] = 5e-4,
     seed: Annotated[int, typer.Option(help="Seed of training and of the rollout scenes.")] = 0,
     init_policy: Annotated[Path | None, typer.Option(help="Start from this BC checkpoint instead of training.")] = None,
+    time_input: Annotated[bool, typer.Option("--time-input/--no-time-input",
+                                             help="Policies get the remaining time max(H - t, 1)/H.")] = False,
+    horizon: Annotated[int, typer.Option(min=1, help="H of the time input.")] = 20,
     quiet: Annotated[bool, typer.Option(help="No progress bars.")] = False,
 ):
     """DAgger (the paper's online baseline): roll out, relabel with the expert, aggregate, retrain."""
@@ -572,7 +591,7 @@ def dagger_cmd(
         raise SpartnInputError(f"{init_policy}: no such file")
     cfg = DaggerConfig(data=data, out=out, objects=objects, rounds=rounds, episodes_per_round=episodes_per_round,
                        steps=steps, encoder=encoder, loss=loss, batch=batch, lr=lr, seed=seed,
-                       init_policy=init_policy, quiet=quiet)
+                       init_policy=init_policy, time_input=time_input, horizon=horizon, quiet=quiet)
     summary = dagger(cfg)
     for r in summary["rounds"]:
         rate = r.get("rollout_success")

@@ -26,6 +26,7 @@ def _random_set(n: int, size: int, rng: np.random.Generator) -> SampleSet:
         images=torch.from_numpy(rng.integers(0, 256, (n, size, size, 3), dtype=np.uint8)),
         actions=torch.from_numpy(actions.astype(np.float32)),
         T_world_ee=torch.eye(4).repeat(n, 1, 1),
+        steps=torch.from_numpy(np.arange(n, dtype=np.int64) % 20),
     )
 
 
@@ -58,11 +59,11 @@ def bench_policy(
     images = rng.integers(0, 256, (act_calls + 10, H, W, 3), dtype=np.uint8)
     T = np.eye(4)
     for img in images[:10]:
-        policy.act(img, T)
+        policy.act(img, T, step=0)  # the step only matters to a checkpoint with the time input
     times = []
     for img in images[10:]:
         t0 = time.perf_counter()
-        policy.act(img, T)
+        policy.act(img, T, step=0)
         times.append(1e3 * (time.perf_counter() - t0))
     torch.set_num_threads(threads_before)
 
