@@ -230,7 +230,8 @@ def _read_demo(g: h5py.Group, name: str, images: bool) -> Demo:
     )
 
 
-def load_demos(path, names: Sequence[str] | None = None, images: bool = True, check: bool = True):
+def load_demos(path, names: Sequence[str] | None = None, images: bool = True, check: bool = True,
+               kind: str | None = None):
     """Load demos (all, or ``names``) and the file's :class:`DatasetMeta`.
 
     Args:
@@ -238,13 +239,14 @@ def load_demos(path, names: Sequence[str] | None = None, images: bool = True, ch
         names: demo group names (``["demo_0", ...]``); default every demo.
         images: False skips decoding images/depth (poses and actions only, fast).
         check: run :func:`spartn.data.validate.validate` first (raises :class:`DatasetError`).
+        kind: with ``check``, also require ``"demonstrations"`` or ``"augmented"`` (see ``validate``).
     Returns:
         (list[Demo], DatasetMeta)
     """
     if check:
         from spartn.data.validate import validate
 
-        validate(path)
+        validate(path, kind=kind)
     meta = read_meta(path)
     with h5py.File(path, "r") as f:
         data = f["data"]

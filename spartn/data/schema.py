@@ -33,6 +33,15 @@ class DatasetError(ValueError):
         parts = [self.path, demo, fieldname, reason]
         super().__init__(": ".join(p for p in parts if p))
 
+    def __reduce__(self):  # re-raised intact when it comes back from a pool worker or a Ray task
+        return (type(self), (self.path, self.demo, self.field, self.reason))
+
+
+class StaleArtefactError(ValueError):
+    """A cached artefact (a field, an augmented shard, a cache entry) that was made from other inputs than the
+    ones at hand, so reusing it would silently give a wrong result. ``str()`` is one line naming the file and
+    what differs; the CLI adds which flag redoes it."""
+
 
 @dataclass
 class CameraInfo:

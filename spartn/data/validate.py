@@ -112,11 +112,21 @@ def _validate_demo(path, name: str, g: h5py.Group, mask_shape) -> dict:
         "width": W,
         "success": bool(g.attrs["success"]) if "success" in g.attrs else None,
         "object": g.attrs.get("object"),
+        "augmented": "source_step" in g,
     }
 
 
-def validate(path) -> dict:
-    """Check every rule of DESIGN §3 on ``path``.
+#: What ``validate(path, kind=...)`` accepts: original demonstrations or an augmented set (DESIGN §3).
+KINDS = ("demonstrations", "augmented")
+
+
+def validate(path, kind: str | None = None) -> dict:
+    """Check every rule of DESIGN §3 on ``path``; with ``kind``, also that the file is that kind of set.
+
+    An augmented set is one whose demos all carry ``source_step`` and ``perturbation``; demonstrations carry
+    neither, and a file that mixes both is broken. ``kind="augmented"`` refuses demonstrations (e.g. a
+    dataset passed as ``train --aug``) and ``kind="demonstrations"`` refuses an augmented set (e.g. one passed
+    to ``augment`` or ``fit-nerf``), each as one line naming the file.
 
     Returns:
         ``{"path", "demos", "steps", "height", "width", "success_rate" (None if unknown), "objects",
@@ -124,6 +134,8 @@ def validate(path) -> dict:
     Raises:
         DatasetError: the first broken rule, as ``FILE: demo_i: field: reason``.
     """
+    if kind is not None and kind not in KINDS:
+        raise ValueError(f"kind {kind!r}: expected one of {', '.join(KINDS)}")
     path = Path(path)
     if not path.exists():
         raise DatasetError(path, None, None, "no such file")
@@ -134,11 +146,18 @@ def validate(path) -> dict:
     except OSError as err:
         raise DatasetError(path, None, None, f"cannot be opened as HDF5 (truncated or corrupt: {err})") from None
     try:
-        return _validate_file(path, f)
+        summary = _validate_file(path, f)
     except (OSError, KeyError, RuntimeError) as err:  # h5py raises these on truncated chunks
         raise DatasetError(path, None, None, f"unreadable HDF5 content ({type(err).__name__}: {err})") from None
     finally:
         f.close()
+    if kind == "augmented" and not summary["augmented"]:
+        raise DatasetError(path, None, None, "not an augmented set: its demos have no source_step/perturbation "
+                                             "(original demonstrations; make an augmented set with spartn augment)")
+    if kind == "demonstrations" and summary["augmented"]:
+        raise DatasetError(path, None, None, "an augmented set (its demos have source_step/perturbation), "
+                                             "not original demonstrations")
+    return summary
 
 
 def _validate_file(path: Path, f: h5py.File) -> dict:
@@ -171,6 +190,11 @@ def _validate_file(path: Path, f: h5py.File) -> dict:
         raise DatasetError(path, None, "data", "no demos")
     names.sort(key=demo_index)
     summaries = [_validate_demo(path, n, data[n], mask.shape) for n in names]
+    augmented = [s["augmented"] for s in summaries]
+    if any(augmented) and not all(augmented):
+        odd = names[augmented.index(not augmented[0])]
+        raise DatasetError(path, odd, None, f"{'has' if not augmented[0] else 'lacks'} source_step/perturbation "
+                                            f"unlike {names[0]}: a file is either demonstrations or an augmented set")
     for split in ("train", "valid"):
         key = f"mask/{split}"
         if key in f:
@@ -191,6 +215,6 @@ def _validate_file(path: Path, f: h5py.File) -> dict:
         "width": summaries[0]["width"],
         "success_rate": (sum(flags) / len(flags)) if flags else None,
         "objects": objects,
-        "augmented": "source_step" in data[names[0]],
+        "augmented": augmented[0],
         "attrs": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in data.attrs.items()},
     }
