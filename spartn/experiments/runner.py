@@ -269,8 +269,9 @@ def run_experiment(
         steps = int(config.get("nerf", {}).get("steps", 0))
         cfg = nerf.FieldConfig(steps=steps) if steps else None
         _log(quiet, f"nerf: fitting one radiance field per demo into {nerf_dir}")
+        # refit: this stage's key already says the run's demos changed; its old fields are its own to replace.
         fields = nerf.fit_many(
-            demos_path, None, nerf_dir, config=cfg, workers=workers, ray_address=ray_address, quiet=quiet
+            demos_path, None, nerf_dir, config=cfg, workers=workers, ray_address=ray_address, quiet=quiet, refit=True
         )
         return cache.mark(nerf_dir, key, {"nerfs_fitted": len(fields)})
 

@@ -3,6 +3,11 @@
 :func:`fit_demo` fits one :class:`spartn.data.Demo`; :func:`fit_many` farms a dataset's demos out through
 :func:`spartn.distributed.map_jobs` (process pool or Ray) and caches ``out_dir/demo_<i>.field``: a file whose
 stored input hash matches the demo's inputs and the config is skipped, so a killed run resumes.
+
+A field file already on disk is reused only when :func:`field_match` finds it is *this* demo's field: the hash
+of the training views it records (its steps' images and poses, K, gripper mask, its config) recomputed from the
+demo at hand equals the stored one. A field of another scene is refused (:class:`StaleArtefactError`) unless
+the caller asks to refit, and then the refit is saved over it.
 """
 
 from __future__ import annotations
@@ -12,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from spartn.data import CameraInfo, Demo
-from spartn.nerf.field import Field, FieldConfig, read_input_hash
+from spartn.data import CameraInfo, Demo, StaleArtefactError
+from spartn.nerf.field import Field, FieldConfig, read_field_header
 from spartn.nerf.train import fit, input_hash
 
 
@@ -68,8 +73,97 @@ def field_path(out_dir, name: str) -> Path:
     return Path(out_dir) / f"{name}.field"
 
 
-def _fit_job(job: dict) -> str:
-    """One demo's field (a :func:`spartn.distributed.map_jobs` job): load, check the cache, fit, save."""
+def _config_key(config: dict) -> dict:
+    return {k: v for k, v in config.items() if k != "max_seconds"}  # as input_hash: a time budget is no input
+
+
+def field_match(header: dict, demo: Demo, camera: CameraInfo, gripper_mask, config: FieldConfig | None = None,
+                steps=None, poses=None, source=None) -> tuple[str, str]:
+    """Is the stored field with this :func:`read_field_header` the field of ``demo``?
+
+    The training views the field records (its ``train_steps``, else the static window its own config picks) are
+    rebuilt from ``demo`` and hashed with :func:`spartn.nerf.train.input_hash` under the field's own config.
+
+    Args:
+        header: ``{"config", "input_hash", "info"}`` of the field file.
+        demo, camera, gripper_mask: the inputs at hand. poses: optional (N, 4, 4) ``T_nerf_cam`` per step.
+        config, steps: what the caller would fit with (None: accept whatever the field was fitted with).
+        source: the dataset's name, for the detail.
+    Returns:
+        ``(status, detail)``: ``"same"``; ``"settings"`` (this demo's field, fitted with another config or
+        other steps than asked; detail names them); ``"other"`` (fitted on other inputs — another scene, other
+        images, poses, camera or mask; detail says what differs).
+    """
+    own = FieldConfig.from_dict(header["config"])
+    train = header["info"].get("train_steps")
+    if train is None:
+        train = demo_training_views(demo, camera, own)[2].tolist()
+    fitted_on = header["info"].get("demo")
+    which = f"{fitted_on}" + (f" of {header['info']['dataset']}" if header["info"].get("dataset") else "")
+    here = demo.name + (f" of {Path(source).name}" if source else "")
+    if len(train) == 0 or max(train) >= len(demo):
+        return "other", (f"it was fitted on {len(train)} views of {which or 'another demo'} up to step "
+                         f"{max(train, default=-1)}, but {here} has {len(demo)} steps")
+    T_all = demo.T_world_cam(camera) if poses is None else np.asarray(poses, dtype=np.float64)
+    digest = input_hash(demo.images[train], T_all[train], camera.K, gripper_mask, own)
+    if digest != header["input_hash"]:
+        return "other", (f"its {len(train)} training views" + (f" of {which}" if which else "") + " hash "
+                         f"{header['input_hash'][:12]}, the same steps of {here} hash {digest[:12]}")
+    if config is not None:
+        want, have = _config_key(config.to_dict()), _config_key(header["config"])
+        changed = sorted(k for k in want.keys() | have.keys() if want.get(k) != have.get(k))
+        if changed:
+            return "settings", "fitted with other settings: " + ", ".join(
+                f"{k} {have.get(k)!r} (asked {want.get(k)!r})" for k in changed)
+        asked = demo_training_views(demo, camera, config, steps, poses)[2].tolist()
+        if asked != list(train):
+            return "settings", f"fitted on steps {list(train)}, asked {asked}"
+    return "same", ""
+
+
+def stale_field_error(path, detail: str) -> StaleArtefactError:
+    return StaleArtefactError(f"field {path} was fitted on other inputs ({detail})")
+
+
+def check_fields(dataset_path, names, out_dir, config: FieldConfig | None = None, steps=None,
+                 refit: bool = False) -> dict[str, str]:
+    """What a fit or an augmentation will do with each demo's cached field in ``out_dir``, decided *before*
+    any work starts: ``{"demo_<i>": "reuse" | "fit" | "refit"}``.
+
+    ``"fit"``: no (readable) field file yet. ``"refit"``: the field is the demo's but was fitted with other
+    settings than ``config``/``steps`` (always redone), or it was fitted on other inputs and ``refit`` is True.
+    Raises:
+        StaleArtefactError: a field fitted on other inputs (another scene or dataset) and ``refit`` is False.
+    """
+    from spartn.data import load_demos, read_meta
+
+    meta = read_meta(dataset_path)
+    plan = {}
+    for name in names:
+        path = field_path(out_dir, name)
+        header = read_field_header(path) if path.exists() else None
+        if header is None:
+            plan[name] = "fit"
+            continue
+        (demo,), _ = load_demos(dataset_path, [name], check=False)
+        status, detail = field_match(header, demo, meta.camera, meta.gripper_mask, config, steps,
+                                     source=dataset_path)
+        if status == "other" and not refit:
+            raise stale_field_error(path, detail)
+        plan[name] = "reuse" if status == "same" else "refit"
+    return plan
+
+
+class FieldPaths(dict):
+    """``{"demo_<i>": path}`` from :func:`fit_many`, with ``actions``: ``{"demo_<i>": "fitted" | "reused" |
+    "refitted"}``."""
+
+    actions: dict[str, str]
+
+
+def _fit_job(job: dict) -> tuple[str, str]:
+    """One demo's field (a :func:`spartn.distributed.map_jobs` job): load, check the cache, fit, save.
+    Returns (path, "reused" | "fitted" | "refitted")."""
     import torch
 
     from spartn.data import load_demos
@@ -78,20 +172,25 @@ def _fit_job(job: dict) -> str:
     demos, meta = load_demos(job["dataset"], [job["name"]], check=False)
     demo = demos[0]
     config = FieldConfig.from_dict(job["config"])
-    images, T_nerf_cam, _, _ = demo_training_views(demo, meta.camera, config, job["steps"])
     out = Path(job["out"])
-    digest = input_hash(images, T_nerf_cam, meta.camera.K, meta.gripper_mask, config)
-    if out.exists() and read_input_hash(out) == digest:
-        return str(out)
+    header = read_field_header(out) if out.exists() else None
+    if header is not None:
+        status, detail = field_match(header, demo, meta.camera, meta.gripper_mask, config, job["steps"],
+                                     source=job["dataset"])
+        if status == "same":
+            return str(out), "reused"
+        if status == "other" and not job.get("refit"):
+            raise stale_field_error(out, detail)
     field = fit_demo(demo, meta.camera, meta.gripper_mask, config, steps=job["steps"], device=job["device"],
                      quiet=job["quiet"])
+    field.info["dataset"] = Path(job["dataset"]).name
     field.save(out)
-    return str(out)
+    return str(out), "fitted" if header is None else "refitted"
 
 
 def fit_many(dataset_path, demos: list[int] | None, out_dir, config: FieldConfig | None = None, workers: int = 1,
              ray_address: str | None = None, quiet: bool = False, device=None, steps=None,
-             threads: int | None = None) -> dict[str, Path]:
+             threads: int | None = None, refit: bool = False) -> FieldPaths:
     """Fit (or reuse) a field per demo of a DESIGN §3 file (Alg. 1 lines 3–4), farmed out by ``map_jobs``.
 
     Args:
@@ -102,13 +201,17 @@ def fit_many(dataset_path, demos: list[int] | None, out_dir, config: FieldConfig
         ray_address: None (local pool), ``"local"`` or a Ray cluster address.
         steps: explicit step indices for every demo instead of each static window.
         threads: torch threads per fit (default ``cpu_count // workers``; 1 is faster on a busy machine).
+        refit: replace fields in ``out_dir`` that were fitted on other inputs (default: refuse them, see
+            :func:`check_fields`; fields fitted with other settings are always refitted).
     Returns:
-        ``{"demo_<i>": path}`` in demo order.
+        ``{"demo_<i>": path}`` in demo order (a :class:`FieldPaths`; ``.actions`` says what was done).
+    Raises:
+        StaleArtefactError: before any fit, when ``out_dir`` holds a field of other inputs and not ``refit``.
     """
     from spartn.data import demo_key, demo_names, validate
     from spartn.distributed import map_jobs
 
-    validate(dataset_path)
+    validate(dataset_path, kind="demonstrations")
     config = config or FieldConfig()
     names = demo_names(dataset_path)
     if demos is not None:
@@ -119,11 +222,15 @@ def fit_many(dataset_path, demos: list[int] | None, out_dir, config: FieldConfig
             raise DatasetError(dataset_path, demo_key(missing[0]), None, "no such demo in the file")
         names = [demo_key(i) for i in demos]
     out_dir = Path(out_dir)
+    step_list = None if steps is None else list(map(int, steps))
+    check_fields(dataset_path, names, out_dir, config, step_list, refit=refit)  # refuse before fitting any
     out_dir.mkdir(parents=True, exist_ok=True)
     threads = threads or max(1, (os.cpu_count() or 1) // max(1, workers))
     dev = None if device is None else str(device)
     jobs = [{"dataset": str(dataset_path), "name": n, "out": str(field_path(out_dir, n)), "config": config.to_dict(),
-             "threads": threads, "device": dev, "steps": None if steps is None else list(map(int, steps)),
+             "threads": threads, "device": dev, "steps": step_list, "refit": refit,
              "quiet": quiet or workers > 1 or ray_address is not None} for n in names]
-    paths = map_jobs(_fit_job, jobs, workers=workers, ray_address=ray_address, desc="fitting fields", quiet=quiet)
-    return {n: Path(p) for n, p in zip(names, paths, strict=True)}
+    done = map_jobs(_fit_job, jobs, workers=workers, ray_address=ray_address, desc="fitting fields", quiet=quiet)
+    out = FieldPaths({n: Path(p) for n, (p, _) in zip(names, done, strict=True)})
+    out.actions = {n: action for n, (_, action) in zip(names, done, strict=True)}
+    return out

@@ -441,6 +441,19 @@ def resolve_device(device=None) -> torch.device:
     return torch.device(device)
 
 
+def read_field_header(path) -> dict | None:
+    """``{"config", "input_hash", "info"}`` of a field file without reading its grids (memory-mapped), or None
+    if the file is missing or is not a readable spartn field (a cache miss)."""
+    try:
+        payload = torch.load(Path(path), map_location="cpu", weights_only=True, mmap=True)
+    except Exception:  # noqa: BLE001 - a corrupt/partial cache entry is simply a miss
+        return None
+    if not isinstance(payload, dict) or payload.get("format") != FIELD_FORMAT:
+        return None
+    return {"config": payload.get("config", {}), "input_hash": payload.get("input_hash", ""),
+            "info": dict(payload.get("info", {}))}
+
+
 def read_input_hash(path) -> str | None:
     """The input hash stored in a field file, or None if the file is missing or unreadable (cache check)."""
     try:
