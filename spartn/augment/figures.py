@@ -31,8 +31,8 @@ def show_augmented(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    (aug,), meta = load_demos(aug_path, [f"demo_{demo}"])
-    (src,), _ = load_demos(source_path, [f"demo_{demo}"])
+    (aug,), meta = load_demos(aug_path, [f"demo_{demo}"], kind="augmented")
+    (src,), _ = load_demos(source_path, [f"demo_{demo}"], kind="demonstrations")
     camera: CameraInfo = meta.camera
     steps = np.unique(aug.extras["source_step"])
     steps = steps[np.linspace(0, len(steps) - 1, min(rows, len(steps))).round().astype(int)]

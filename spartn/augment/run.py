@@ -2,17 +2,23 @@
 
 One job per source demo (fit the synthesizer, augment its window, write its shard), run on a local process
 pool or Ray through :func:`spartn.distributed.map_jobs`; finished shards are skipped, so the stage resumes.
+
+Everything that can be checked is checked before the first shard is written, so a bad request leaves nothing
+behind: the source must be demonstrations, the demos and the step window must select something, and every
+cached field in ``nerf_dir`` must be the field of its demo (:func:`spartn.nerf.demo.check_fields`). A shard is
+reused only if it was made with the same source file and parameters and, for NeRF, with the field now cached.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import os
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from spartn.augment.pipeline import AugmentParams, augment_demo
+from spartn.augment.pipeline import AugmentParams, augment_demo, augmentation_steps
 from spartn.augment.synthesizers import make_synthesizer
 from spartn.augment.writer import (
     merge_shards,
@@ -23,7 +29,7 @@ from spartn.augment.writer import (
     shard_path,
     write_shard,
 )
-from spartn.data import demo_names, load_demos, read_meta, validate
+from spartn.data import DatasetError, StaleArtefactError, demo_key, demo_names, load_demos, read_meta, validate
 
 
 @dataclass
@@ -46,6 +52,8 @@ def fit_and_augment(demo, meta, synth, params: AugmentParams) -> tuple:
     t1 = time.perf_counter()
     out, stats = augment_demo(demo, meta.camera, meta.gripper_mask, synth, state, params, meta.action_scale)
     stats.update(fit_seconds=t1 - t0, augment_seconds=time.perf_counter() - t1)
+    if getattr(state, "field_action", ""):  # NeRF: what happened to the cached field, and which one was used
+        stats.update(field=state.field_action, field_hash=state.field.input_hash)
     close = getattr(state, "close", None)
     if callable(close):
         close()
@@ -82,9 +90,14 @@ def augment(
         out: the augmented HDF5 to create.
         params: synthesizer, N_aug, α, β, window, seed.
         demos: source demo indices (default all).
-        synth_kwargs: e.g. ``{"nerf_dir": "nerfs/"}`` for cached fields, ``{"poses": "colmap"}``.
+        synth_kwargs: e.g. ``{"nerf_dir": "nerfs/"}`` where fields are read and missing ones saved,
+            ``{"refit": True}`` to refit and save over fields fitted on other inputs, ``{"poses": "colmap"}``.
     Returns:
-        ``{"out", "samples", "clipped_fraction", "frames_per_second", "demos", "skipped"}``.
+        ``{"out", "samples", "clipped_fraction", "frames_per_second", "demos", "skipped", "fields"
+        ({"fitted": n, "reused": m, ...} for NeRF), "nerf_dir"}``.
+    Raises:
+        DatasetError: the source is not demonstrations, a demo is missing, the window selects no step.
+        StaleArtefactError: a cached field was fitted on other inputs (and no refit): nothing is written.
     """
     from spartn.distributed import map_jobs
 
@@ -95,22 +108,38 @@ def augment(
     dataset, out = Path(dataset), Path(out)
     if out.resolve() == dataset.resolve():
         raise ValueError(f"{out}: the augmented set must not overwrite its source dataset")
-    validate(dataset)
+    validate(dataset, kind="demonstrations")
     meta = read_meta(dataset)
-    names = demo_names(dataset)
-    if demos is not None:
-        names = [n for n in names if int(n.rsplit("_", 1)[1]) in set(demos)]
-    synth_kwargs = {k: (str(v) if isinstance(v, Path) else v) for k, v in (synth_kwargs or {}).items()}
-    attrs = {**params.to_attrs(), "source": str(dataset.name), "synth_kwargs": synth_kwargs}
+    names = _selected_demos(dataset, demos)
+    _check_window(dataset, names, params.steps)
+    # JSON-able, as the set's attrs store them: paths as strings, a FieldConfig as its dict.
+    synth_kwargs = {k: (str(v) if isinstance(v, Path) else v.to_dict() if hasattr(v, "to_dict") else v)
+                    for k, v in (synth_kwargs or {}).items()}
+    refit = bool(synth_kwargs.get("refit", False))
+    # --refit says what to do with stale fields, not what the set is: it is not part of the set's identity.
+    identity = {k: v for k, v in synth_kwargs.items() if k != "refit"}
+    attrs = {**params.to_attrs(), "source": str(dataset.name), "synth_kwargs": identity}
     digest = params_hash(dataset, attrs)
+    nerf_dir = synth_kwargs.get("nerf_dir") if params.synthesizer == "nerf" else None
+    todo = [n for n in names if not shard_is_done(shard_path(out, n), digest, _cached_field_hash(nerf_dir, n))]
+    plan = {}
+    if nerf_dir is not None and synth_kwargs.get("poses", "calibration") == "calibration":
+        from spartn.nerf.demo import check_fields
+
+        synth = make_synthesizer("nerf", **synth_kwargs)
+        plan = check_fields(dataset, todo, nerf_dir, synth.config, refit=refit)  # before any output is made
+    created = not shard_dir(out).exists()
     shard_dir(out).mkdir(parents=True, exist_ok=True)
-    todo = [n for n in names if not shard_is_done(shard_path(out, n), digest)]
     threads = max(1, (os.cpu_count() or 1) // max(1, workers))
     jobs = [AugmentJob(str(dataset), n, str(out), params, synth_kwargs, digest, threads) for n in todo]
     t0 = time.perf_counter()
-    map_jobs(
-        run_job, jobs, workers=workers, ray_address=ray_address, desc=f"augment ({params.synthesizer})", quiet=quiet
-    )
+    try:
+        done = map_jobs(run_job, jobs, workers=workers, ray_address=ray_address, desc=f"augment ({params.synthesizer})",
+                        quiet=quiet)
+    except (DatasetError, StaleArtefactError):
+        if created:  # a bad input found by a job (e.g. a COLMAP-posed field): leave nothing behind
+            shutil.rmtree(shard_dir(out), ignore_errors=True)
+        raise
     wall = time.perf_counter() - t0
     shards = [shard_path(out, n) for n in names]
     stats = [read_shard_stats(s) for s in shards]
@@ -128,4 +157,53 @@ def augment(
         "frames_per_second": samples / render_time if render_time > 0 else None,
         "fit_seconds_total": sum(s["fit_seconds"] for s in stats),
         "wall_seconds": wall,
+        # NeRF only: what this run did with each field ({"fitted": 2, "reused": 0, ...}); nerf_dir where saved.
+        "fields": _count(j.get("field") for j in done if j.get("field")),
+        "fields_planned": _count(plan.values()),
+        "nerf_dir": nerf_dir,
     }
+
+
+def _count(items) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for item in items:
+        out[item] = out.get(item, 0) + 1
+    return out
+
+
+def _selected_demos(dataset: Path, demos: list[int] | None) -> list[str]:
+    """The source demos to augment; asking for a demo the file lacks is an error, not a silent skip."""
+    names = demo_names(dataset)
+    if demos is None:
+        return names
+    missing = [i for i in demos if demo_key(i) not in set(names)]
+    if missing:
+        raise DatasetError(dataset, demo_key(missing[0]), None, f"no such demo in the file (it has {len(names)})")
+    return [demo_key(i) for i in sorted(set(demos))]
+
+
+def _check_window(dataset: Path, names: list[str], steps) -> None:
+    """Refuse a step window that selects no step of any chosen demo (before anything is written)."""
+    if steps is None:
+        return
+    demos, _ = load_demos(dataset, names, images=False, check=False)
+    if any(len(augmentation_steps(d, steps)) for d in demos):
+        return
+    lengths = sorted(len(d) for d in demos)
+    static = sorted(len(d.static_window()) for d in demos)
+
+    def span(v):
+        return f"{v[0]}" if v[0] == v[-1] else f"{v[0]}–{v[-1]}"
+
+    raise DatasetError(dataset, None, None, f"steps {steps[0]}-{steps[1]} select no step of any demo (demos have "
+                       f"{span(lengths)} steps, of which the first {span(static)} are before the gripper closes)")
+
+
+def _cached_field_hash(nerf_dir, name: str) -> str | None:
+    """The input hash of the field now cached for ``name`` (None: no nerf_dir or no readable field)."""
+    if nerf_dir is None:
+        return None
+    from spartn.nerf.field import read_field_header
+
+    header = read_field_header(Path(nerf_dir) / f"{name}.field")
+    return None if header is None else header["input_hash"]

@@ -131,11 +131,18 @@ class NerfState:
     beta: float = 1.0
     #: The field baked into points (``renderer="splat"``), or None for volume rendering.
     baked: Any = None
+    #: What ``fit`` did with the field: "reused", "fitted" / "refitted" (saved to ``nerf_dir``) or "unsaved".
+    field_action: str = ""
 
 
 @dataclass
 class NerfSynthesizer:
-    """SPARTN: one radiance field per demo (cached in ``nerf_dir`` when given, fitted otherwise).
+    """SPARTN: one radiance field per demo, read from and written to ``nerf_dir`` when given.
+
+    A field in ``nerf_dir`` is used only if it is this demo's (:func:`spartn.nerf.demo.field_match`: the hash of
+    the views it was fitted on, recomputed from the demo at hand); a field of other inputs raises
+    :class:`spartn.data.StaleArtefactError`, or with ``refit=True`` is refitted and saved over. A missing field
+    is fitted and saved there. Without ``nerf_dir`` every field is fitted and dropped after use.
 
     ``renderer="splat"`` (default) bakes the field into RGB-D points from its training views once per demo
     and splats them, volume-rendering only the pixels no point covers (:mod:`spartn.nerf.splat`; ~10× faster
@@ -151,6 +158,14 @@ class NerfSynthesizer:
     poses: str = "calibration"
     fallback: str | None = None
     renderer: str = "splat"
+    #: Refit (and save over) cached fields that were fitted on other inputs instead of refusing them.
+    refit: bool = False
+
+    def __post_init__(self):
+        if isinstance(self.config, dict):  # as the augmented set's attrs record it
+            from spartn.nerf import FieldConfig
+
+            self.config = FieldConfig.from_dict(self.config)
 
     def fit(self, demo: Demo, camera: CameraInfo, gripper_mask: np.ndarray) -> NerfState:
         from spartn import nerf
@@ -165,11 +180,24 @@ class NerfSynthesizer:
             # The field is metric in COLMAP's frame (sol.beta == 1); one world→field transform for the demo.
             T_nerf_world, beta = sol.T_nerf_world_mean, float(sol.beta)
             train_poses = sol.demo_poses(demo, camera)  # a pose for every step, as fit_demo expects
+        from spartn.nerf.demo import field_match, stale_field_error
+        from spartn.nerf.field import read_field_header
+
         cached = Path(self.nerf_dir) / f"{demo.name}.field" if self.nerf_dir else None
-        if cached is not None and cached.exists() and self.poses == "calibration":
-            fld = nerf.Field.load(cached, device=self.device)
-        else:
+        header = read_field_header(cached) if cached is not None and cached.exists() else None
+        fld, action = None, "unsaved" if cached is None else "fitted"
+        if header is not None:
+            status, detail = field_match(header, demo, camera, gripper_mask, self.config, poses=train_poses)
+            if status == "same":
+                fld, action = nerf.Field.load(cached, device=self.device), "reused"
+            elif not self.refit:
+                raise stale_field_error(cached, detail)
+            else:
+                action = "refitted"
+        if fld is None:
             fld = nerf.fit_demo(demo, camera, gripper_mask, config=self.config, poses=train_poses)
+            if cached is not None:
+                fld.save(cached)
         baked = None
         if self.renderer == "splat":
             from spartn.nerf.splat import bake
@@ -177,7 +205,7 @@ class NerfSynthesizer:
             steps = fld.info.get("train_steps") or demo.static_window().tolist()
             src = (train_poses if train_poses is not None else demo.T_world_cam(camera))[steps]
             baked = bake(fld, src, camera.K, camera.height, camera.width, gripper_mask)
-        return NerfState(fld, camera.K, camera.height, camera.width, T_nerf_world, beta, baked)
+        return NerfState(fld, camera.K, camera.height, camera.width, T_nerf_world, beta, baked, action)
 
     def render(self, state: NerfState, T_world_cam: np.ndarray) -> np.ndarray:
         from spartn import nerf

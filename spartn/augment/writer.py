@@ -36,14 +36,20 @@ def shard_path(out: Path, demo_name: str) -> Path:
     return shard_dir(out) / f"{demo_name}.hdf5"
 
 
-def shard_is_done(path: Path, digest: str) -> bool:
+def shard_is_done(path: Path, digest: str, field_hash: str | None = None) -> bool:
+    """A finished shard made with ``digest``; with ``field_hash`` (the input hash of the field now cached for
+    its demo), also one rendered from that field and not from one since refitted on other inputs or settings."""
     if not path.exists():
         return False
     try:
         with h5py.File(path, "r") as f:
-            return f["data"].attrs.get("spartn_params_hash") == digest
-    except OSError:
+            attrs = f["data"].attrs
+            if attrs.get("spartn_params_hash") != digest:
+                return False
+            used = json.loads(attrs.get("shard_stats", "{}")).get("field_hash")
+    except (OSError, KeyError, ValueError):
         return False
+    return field_hash is None or used is None or used == field_hash
 
 
 def write_shard(path: Path, demo: Demo, meta: DatasetMeta, digest: str, stats: dict) -> None:
