@@ -86,7 +86,7 @@ def load_training_data(
     list of :class:`Demo` or a §3 file) joins the original set.
     """
     t0 = time.perf_counter()
-    demos, meta = load_demos(data)
+    demos, meta = load_demos(data, kind="demonstrations")
     valid_names = set(meta.valid)
     train = [d for d in demos if d.name not in valid_names]
     valid = [d for d in demos if d.name in valid_names]
@@ -98,7 +98,7 @@ def load_training_data(
         raise DatasetError(data, None, None, "no training samples")
     aug_demos: list[Demo] = []
     if aug is not None:
-        aug_demos, aug_meta = load_demos(aug)
+        aug_demos, aug_meta = load_demos(aug, kind="augmented")
         _check_scale(aug, aug_meta.action_scale, scale)
         aug_demos = [d for d in aug_demos if d.name not in valid_names]
     for path, ds in ((data, train), (aug, aug_demos)):

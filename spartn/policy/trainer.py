@@ -224,7 +224,6 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
     """
     cfg = config
     out = Path(cfg.out)
-    out.mkdir(parents=True, exist_ok=True)
     ckpt_path = out / CHECKPOINT_NAME
     device = torch.device(cfg.device or "cpu")
     if data is None:
@@ -235,6 +234,7 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
             elif source is not None:
                 extras += list(source)
         data = load_training_data(cfg.data, cfg.aug, extras or None)
+    out.mkdir(parents=True, exist_ok=True)  # only once the inputs have been read: a bad one leaves no folder
 
     with _torch_settings(cfg.threads):
         torch.manual_seed(cfg.seed)

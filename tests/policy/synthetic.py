@@ -24,7 +24,9 @@ def stripes(action: np.ndarray, size: int = SIZE) -> np.ndarray:
     return img
 
 
-def synthetic_demos(n_demos: int, steps: int, seed: int, size: int = SIZE, offset: int = 0) -> list[Demo]:
+def synthetic_demos(n_demos: int, steps: int, seed: int, size: int = SIZE, offset: int = 0,
+                    augmented: bool = False) -> list[Demo]:
+    """``augmented``: give each demo ``source_step``/``perturbation`` so the file is an augmented set (§3)."""
     rng = np.random.default_rng(seed)
     demos = []
     for i in range(n_demos):
@@ -36,15 +38,17 @@ def synthetic_demos(n_demos: int, steps: int, seed: int, size: int = SIZE, offse
             images=np.stack([stripes(a, size) for a in actions]),
             T_world_ee=pose_from_vector(rng.uniform(-0.3, 0.3, (steps, 6))),
             actions=actions,
+            extras={"source_step": np.arange(steps), "perturbation": np.zeros((steps, 6))} if augmented else {},
         ))
     return demos
 
 
 def write_synthetic(path, n_demos: int = 4, steps: int = 8, seed: int = 0, size: int = SIZE, valid_fraction=0.25,
-                    offset: int = 0):
+                    offset: int = 0, augmented: bool = False):
     meta = DatasetMeta(camera=camera(size), gripper_mask=np.zeros((size, size), bool),
                        action_scale=DEFAULT_ACTION_SCALE)
-    return write_demos(path, synthetic_demos(n_demos, steps, seed, size, offset), meta, valid_fraction=valid_fraction)
+    return write_demos(path, synthetic_demos(n_demos, steps, seed, size, offset, augmented), meta,
+                       valid_fraction=valid_fraction)
 
 
 #: A small network so CPU tests stay fast (the widths are config, the structure is App. D.1's).

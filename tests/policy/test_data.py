@@ -22,7 +22,7 @@ def test_loads_train_and_valid_splits_as_uint8(demos_file):
 
 
 def test_mixing_ratio_is_one_half(tmp_path, demos_file):
-    aug = write_synthetic(tmp_path / "aug.hdf5", n_demos=4, steps=30, seed=5)
+    aug = write_synthetic(tmp_path / "aug.hdf5", n_demos=4, steps=30, seed=5, augmented=True)
     data = load_training_data(demos_file, aug)
     sampler = MixedSampler(data.original, data.augmented, batch=64, seed=0)
     fractions = [float(sampler.sample_indices()[0].float().mean()) for _ in range(1000)]
@@ -31,7 +31,7 @@ def test_mixing_ratio_is_one_half(tmp_path, demos_file):
 
 
 def test_mixed_batches_hold_the_right_samples(tmp_path, demos_file):
-    aug = write_synthetic(tmp_path / "aug.hdf5", n_demos=2, steps=5, seed=9)
+    aug = write_synthetic(tmp_path / "aug.hdf5", n_demos=2, steps=5, seed=9, augmented=True)
     data = load_training_data(demos_file, aug)
     sampler = MixedSampler(data.original, data.augmented, batch=32, seed=3)
     batch, from_aug = sampler.sample()
@@ -58,7 +58,7 @@ def test_sampler_is_seeded(demos_file):
 
 def test_augmented_views_of_validation_demos_are_dropped(tmp_path, demos_file):
     valid = read_meta(demos_file).valid  # ["demo_3"]
-    aug = write_synthetic(tmp_path / "aug.hdf5", n_demos=4, steps=3, seed=1)
+    aug = write_synthetic(tmp_path / "aug.hdf5", n_demos=4, steps=3, seed=1, augmented=True)
     data = load_training_data(demos_file, aug)
     assert valid == ["demo_3"] and len(data.augmented) == 3 * 3
 
@@ -71,13 +71,13 @@ def test_extra_demos_join_the_original_set(demos_file):
 
 def test_mismatched_action_scale_is_rejected(tmp_path, demos_file):
     meta = DatasetMeta(camera=camera(), gripper_mask=np.zeros((32, 32), bool), action_scale=np.full(7, 0.5))
-    aug = write_demos(tmp_path / "aug.hdf5", synthetic_demos(1, 3, seed=2), meta)
+    aug = write_demos(tmp_path / "aug.hdf5", synthetic_demos(1, 3, seed=2, augmented=True), meta)
     with pytest.raises(DatasetError, match="action_scale"):
         load_training_data(demos_file, aug)
 
 
 def test_mismatched_image_size_is_rejected(tmp_path, demos_file):
-    aug = write_synthetic(tmp_path / "aug.hdf5", n_demos=1, steps=3, size=48)
+    aug = write_synthetic(tmp_path / "aug.hdf5", n_demos=1, steps=3, size=48, augmented=True)
     with pytest.raises(DatasetError, match="image size"):
         load_training_data(demos_file, aug)
 

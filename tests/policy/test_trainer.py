@@ -56,7 +56,7 @@ def test_same_seed_same_weights(tmp_path, demos_file):
 
 
 def test_resume_continues_exactly(tmp_path, demos_file):
-    aug = write_synthetic(tmp_path / "aug.hdf5", n_demos=4, steps=6, seed=3)
+    aug = write_synthetic(tmp_path / "aug.hdf5", n_demos=4, steps=6, seed=3, augmented=True)
     full = _weights(train(_config(demos_file, tmp_path / "full", aug=aug, steps=20)))
     train(_config(demos_file, tmp_path / "part", aug=aug, steps=10))
     resumed = train(_config(demos_file, tmp_path / "part", aug=aug, steps=20, resume=True))

@@ -1,0 +1,45 @@
+"""``spartn train`` takes original demonstrations as ``--data`` and an augmented set as ``--aug`` (issue 22):
+either one swapped is one line naming the file, exit 2, and no run folder."""
+
+from __future__ import annotations
+
+import sys
+
+import pytest
+
+from spartn.cli import main
+from spartn.data import DatasetError
+from spartn.policy import TrainConfig, train
+from tests.policy.synthetic import write_synthetic
+
+
+def _main(monkeypatch, capsys, *args) -> tuple[int, str]:
+    monkeypatch.setattr(sys, "argv", ["spartn", *map(str, args)])
+    with pytest.raises(SystemExit) as exit_:
+        main()
+    return exit_.value.code, capsys.readouterr().err
+
+
+def test_original_demonstrations_are_not_an_augmented_set(tmp_path, demos_file, monkeypatch, capsys):
+    out = tmp_path / "run"
+    code, err = _main(monkeypatch, capsys, "train", "--data", demos_file, "--aug", demos_file, "--out", out,
+                      "--steps", "2", "--quiet")
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1, err
+    assert lines[0] == (f"error: {demos_file}: not an augmented set: its demos have no source_step/perturbation "
+                        "(original demonstrations; make an augmented set with spartn augment)")
+    assert not out.exists()
+
+
+def test_an_augmented_set_is_not_the_demonstrations(tmp_path, demos_file, monkeypatch, capsys):
+    aug = write_synthetic(tmp_path / "aug.hdf5", n_demos=2, steps=4, seed=1, augmented=True)
+    out = tmp_path / "run"
+    code, err = _main(monkeypatch, capsys, "train", "--data", aug, "--out", out, "--steps", "2", "--quiet")
+    assert code == 2 and err.strip() == (f"error: {aug}: an augmented set (its demos have source_step/perturbation),"
+                                         " not original demonstrations")
+    assert not out.exists()
+    # The right way round trains.
+    ckpt = train(TrainConfig(data=demos_file, aug=aug, out=tmp_path / "ok", steps=2, batch=4, quiet=True))
+    assert ckpt.exists()
+    with pytest.raises(DatasetError):
+        train(TrainConfig(data=demos_file, aug=demos_file, out=tmp_path / "no", steps=2, quiet=True))
