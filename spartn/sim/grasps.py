@@ -196,25 +196,44 @@ def compute_grasps(obj: ObjectSpec, n_points: int = 500, seed: int = 0) -> tuple
     return poses, widths, depths
 
 
+def mesh_digest(obj: ObjectSpec) -> str:
+    """sha256 of the bytes the grasps are computed from: the object file and (for a URDF) its visual mesh.
+
+    The cache file's name keys the path and scale; this keys the content, so a mesh edited in place (a user's
+    OBJ) is not planned on with the grasps of its old shape."""
+    from spartn.sim.objects import object_geometry
+
+    h = hashlib.sha256()
+    for part in dict.fromkeys([obj.path, object_geometry(obj.path).mesh_file]):
+        with open(part, "rb") as f:
+            h.update(hashlib.sha256(f.read()).digest())
+    return h.hexdigest()
+
+
 def load_grasps(obj: ObjectSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Cached :func:`compute_grasps` (``<cache>/grasps/<name>_<hash>.npz``)."""
+    """Cached :func:`compute_grasps` (``<cache>/grasps/<name>_<hash>.npz``).
+
+    A cached file records :func:`mesh_digest`; one whose digest differs from the mesh now on disk is recomputed
+    and overwritten (files from before the digest existed carry none and are used as they are)."""
     from spartn.sim.assets import cache_dir
 
     folder = cache_dir() / "grasps"
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{_key(obj)}.npz"
+    digest = mesh_digest(obj)
     if path.exists():
         try:
             with np.load(path) as z:
-                T = pose_from_pos_quat(z["pos"].astype(np.float64), z["quat"].astype(np.float64))
-                return T, z["widths"].astype(np.float64), z["depths"].astype(np.float64)
+                if "mesh_sha256" not in z or str(z["mesh_sha256"]) == digest:
+                    T = pose_from_pos_quat(z["pos"].astype(np.float64), z["quat"].astype(np.float64))
+                    return T, z["widths"].astype(np.float64), z["depths"].astype(np.float64)
         except (OSError, ValueError, KeyError):
             pass
     T, w, d = compute_grasps(obj)
     tmp = folder / f"{path.stem}.tmp-{os.getpid()}.npz"
     pos, quat = pos_quat_from_pose(T)
     np.savez(tmp, pos=pos.astype(np.float32), quat=quat.astype(np.float32), widths=w.astype(np.float32),
-             depths=d.astype(np.float32))
+             depths=d.astype(np.float32), mesh_sha256=np.asarray(digest))
     os.replace(tmp, path)
     with np.load(path) as z:  # return exactly what a later cache hit returns (float32 round trip)
         T = pose_from_pos_quat(z["pos"].astype(np.float64), z["quat"].astype(np.float64))

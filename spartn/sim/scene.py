@@ -629,16 +629,20 @@ def wrist_panda_urdf() -> str:
     The wrist camera sees only the hand and fingers; the arm's 94k visual triangles sit behind it in every
     wrist view yet cost TinyRenderer ~35 ms a frame. Collision shapes and kinematics are untouched.
     """
+    import hashlib
     import os
     import xml.etree.ElementTree as ET
     from pathlib import Path
 
     from spartn.sim.assets import cache_dir
 
-    path = cache_dir() / "panda_wrist_v1.urdf"
+    src = Path(pybullet_data.getDataPath()) / "franka_panda" / "panda.urdf"
+    # Keyed by the source URDF's location and bytes: the copy names that install's meshes by absolute path, so
+    # another pybullet_data (another venv sharing $SPARTN_CACHE, an upgrade) gets its own copy.
+    key = hashlib.sha256(str(src.resolve()).encode() + src.read_bytes()).hexdigest()[:12]
+    path = cache_dir() / f"panda_wrist_v1_{key}.urdf"
     if path.exists():
         return str(path)
-    src = Path(pybullet_data.getDataPath()) / "franka_panda" / "panda.urdf"
     tree = ET.parse(src)
     for link in tree.getroot().iter("link"):
         if link.get("name", "").startswith("panda_link"):
