@@ -256,6 +256,8 @@ def fit_nerf(
     holdout: Annotated[int, typer.Option(help="Hold out every k-th static-window frame for audit-nerf (0: none).")] = 0,
     threads: Annotated[int | None, typer.Option(help="torch threads per fit (default cpu_count/workers).")] = None,
     seed: Annotated[int, typer.Option(help="Training seed.")] = 0,
+    refit: Annotated[bool, typer.Option("--refit", help="Refit and save over fields in --out that were fitted on "
+                                        "other inputs (default: refuse them).")] = False,
     quiet: Annotated[bool, typer.Option(help="No progress bars.")] = False,
 ):
     """Fit one radiance field per demo (Alg. 1 line 4), cached per demo; or one field from a transforms.json."""
@@ -275,12 +277,18 @@ def fit_nerf(
         return
     if dataset is None:
         raise SpartnInputError("give a dataset file or --transforms")
+    from spartn.data import StaleArtefactError
     from spartn.nerf import fit_many
 
     step_list = parse_range(steps)
-    paths = fit_many(dataset, parse_range(demos), out, config, workers=workers, ray_address=ray, quiet=quiet,
-                     device=device, steps=step_list, threads=threads)
-    typer.echo(f"wrote {len(paths)} fields to {out}")
+    try:
+        paths = fit_many(dataset, parse_range(demos), out, config, workers=workers, ray_address=ray, quiet=quiet,
+                         device=device, steps=step_list, threads=threads, refit=refit)
+    except StaleArtefactError as err:
+        raise SpartnInputError(f"{err}; use --refit or another --out") from None
+    done = list(paths.actions.values())
+    typer.echo(f"{len(paths)} fields in {out}: {done.count('fitted')} fitted, {done.count('refitted')} refitted "
+               f"(other settings or --refit), {done.count('reused')} reused")
 
 
 @app.command("render-nerf")
@@ -382,7 +390,10 @@ def augment(
     beta: Annotated[float, typer.Option(help="Translation bound β, metres (sim 0.003, real 0.0004).")] = 0.003,
     steps: Annotated[str, typer.Option(help="Inclusive window A-B, or 'static' (before the gripper closes).")] = "5-13",
     demos: Annotated[str | None, typer.Option(help="Demo indices, e.g. 0-9 (default all).")] = None,
-    nerfs: Annotated[Path | None, typer.Option(help="Fitted fields (fit-nerf --out); fit if missing.")] = None,
+    nerfs: Annotated[Path | None, typer.Option(
+        help="Field folder, read and written: these demos' fields are reused, missing ones fitted and saved.")] = None,
+    refit: Annotated[bool, typer.Option("--refit", help="Refit and save over fields in --nerfs that were fitted "
+                                        "on other inputs (default: refuse them).")] = False,
     poses: Annotated[str, typer.Option(help="Camera poses for the NeRF: calibration | colmap.")] = "calibration",
     fallback: Annotated[str | None, typer.Option(help="With --poses colmap: 'calibration' on COLMAP failure.")] = None,
     renderer: Annotated[str, typer.Option(
@@ -420,12 +431,24 @@ def augment(
                                pivot=pivot)
     except ValueError as e:
         raise SpartnInputError(f"--pivot: {e}") from None
-    kwargs = {"nerf_dir": nerfs, "poses": poses, "fallback": fallback, "renderer": renderer, "fill": fill}
-    s = run_augment(data, out, params, demos=parse_range(demos), synth_kwargs=kwargs, workers=workers,
-                    ray_address=ray, quiet=quiet)
+    from spartn.data import StaleArtefactError
+
+    kwargs = {"nerf_dir": nerfs, "poses": poses, "fallback": fallback, "renderer": renderer, "fill": fill,
+              "refit": refit}
+    try:
+        s = run_augment(data, out, params, demos=parse_range(demos), synth_kwargs=kwargs, workers=workers,
+                        ray_address=ray, quiet=quiet)
+    except StaleArtefactError as err:
+        raise SpartnInputError(f"{err}; use --refit or point --nerfs elsewhere") from None
     fps = f"{s['frames_per_second']:.0f}" if s["frames_per_second"] else "n/a"
     typer.echo(f"wrote {s['out']}: {s['samples']} samples from {s['demos']} demos ({s['skipped']} resumed), "
                f"{100 * s['clipped_fraction']:.2f}% of actions clipped, {fps} frames/s")
+    if synth == "nerf" and s["skipped"] < s["demos"]:  # what this run did with the fields it needed
+        n = s["fields"]
+        typer.echo(f"fields in {nerfs}: {n.get('fitted', 0)} fitted and saved, "
+                   + (f"{n['refitted']} refitted and saved, " if n.get("refitted") else "")
+                   + f"{n.get('reused', 0)} reused" if nerfs is not None else
+                   f"fields: {n.get('unsaved', 0)} fitted, not kept (give --nerfs DIR to save and reuse them)")
 
 
 @app.command("show-aug")
@@ -732,18 +755,40 @@ def experiment(
 
 
 def main() -> None:
-    """Entry point: run the app, turning input errors into one line and exit code 2 (no traceback)."""
-    from spartn.data.schema import DatasetError
+    """Entry point: run the app, turning input errors into one line and exit code 2 (no traceback).
+
+    The parser's own usage errors (a bad flag value, an unknown option) are one ``error:`` line too, instead of
+    typer's boxed message; ``--help`` and a bare ``spartn`` still print the full help.
+    """
+    try:  # typer >= 0.2x ships its own copy of click
+        from typer._click.exceptions import ClickException, NoArgsIsHelpError
+    except ImportError:  # pragma: no cover - older typer on the real click
+        from click.exceptions import ClickException, NoArgsIsHelpError
+
+    from spartn.data.schema import DatasetError, StaleArtefactError
     from spartn.policy.inference import CheckpointError
 
     try:
-        app()
-    except (DatasetError, SpartnInputError, CheckpointError) as err:
+        code = app(standalone_mode=False)
+    except NoArgsIsHelpError as err:  # `spartn`, `spartn bench`: the help, as before
+        err.show()
+        sys.exit(err.exit_code)
+    except ClickException as err:
+        ctx = getattr(err, "ctx", None)
+        hint = f" (see {ctx.command_path} --help)" if ctx is not None else ""
+        typer.echo(f"error: {err.format_message()}{hint}", err=True)
+        sys.exit(2)
+    except typer.Abort:
+        typer.echo("error: aborted", err=True)
+        sys.exit(1)
+    except (DatasetError, SpartnInputError, CheckpointError, StaleArtefactError) as err:
         typer.echo(f"error: {err}", err=True)
         sys.exit(2)
     except FileNotFoundError as err:
         typer.echo(f"error: {err.filename or err}: no such file", err=True)
         sys.exit(2)
+    if isinstance(code, int) and code:
+        sys.exit(code)
 
 
 if __name__ == "__main__":
