@@ -71,7 +71,20 @@ class TrainingData:
             "valid_samples": len(self.valid),
             "image_size": list(self.image_size),
             "load_seconds": round(self.load_seconds, 3),
+            "fingerprint": self.fingerprint(),
         }
+
+    def fingerprint(self) -> str:
+        """sha256 (16 hex) over every sample's action and pose, set by set: what a resumed run must train on
+        again (images are left out to keep it cheap; a changed image set almost always changes a pose too)."""
+        import hashlib
+
+        h = hashlib.sha256()
+        for part in (self.original, self.augmented, self.valid):
+            for t in (part.actions, part.T_world_ee):
+                h.update(str(tuple(t.shape)).encode())
+                h.update(t.contiguous().numpy().tobytes())
+        return h.hexdigest()[:16]
 
 
 def load_training_data(

@@ -246,7 +246,7 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
         step, log = 0, []
         if cfg.resume and ckpt_path.exists():
             ckpt = torch.load(ckpt_path, map_location=device, weights_only=False)
-            _check_resumable(ckpt, cfg)
+            _check_resumable(ckpt, cfg, data)
             model.load_state_dict(ckpt["model"])
             optimizer.load_state_dict(ckpt["optimizer"])
             sampler.load_state_dict(ckpt["sampler"])
@@ -311,8 +311,15 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
     return ckpt_path
 
 
-def _check_resumable(ckpt: dict, cfg: TrainConfig) -> None:
+def _check_resumable(ckpt: dict, cfg: TrainConfig, data=None) -> None:
+    """A checkpoint resumes only the run it came from: same settings and, when it records them, the same data."""
     old = ckpt.get("train_config", {})
+    was = ckpt.get("data", {}).get("fingerprint")
+    if data is not None and was is not None and was != data.fingerprint():
+        d = ckpt["data"]
+        raise ValueError(f"--resume: the checkpoint was trained on other data ({d['original_samples']} original + "
+                         f"{d['augmented_samples']} augmented samples, fingerprint {was}); this run has "
+                         f"{len(data.original)} + {len(data.augmented)}, fingerprint {data.fingerprint()}")
     for key in ("encoder", "loss", "batch", "proprio", "seed"):
         if key in old and old[key] != getattr(cfg, key) and not (
             isinstance(old[key], list) and tuple(old[key]) == getattr(cfg, key)

@@ -43,3 +43,15 @@ def test_an_augmented_set_is_not_the_demonstrations(tmp_path, demos_file, monkey
     assert ckpt.exists()
     with pytest.raises(DatasetError):
         train(TrainConfig(data=demos_file, aug=demos_file, out=tmp_path / "no", steps=2, quiet=True))
+
+
+def test_resume_refuses_a_checkpoint_trained_on_other_data(tmp_path, demos_file):
+    """A run folder is a cache too: --resume on other data would continue someone else's training silently."""
+    aug = write_synthetic(tmp_path / "aug.hdf5", n_demos=2, steps=4, seed=1, augmented=True)
+    other = write_synthetic(tmp_path / "other.hdf5", n_demos=2, steps=4, seed=2, augmented=True)
+    cfg = dict(data=demos_file, out=tmp_path / "run", batch=4, quiet=True)
+    train(TrainConfig(aug=aug, steps=2, **cfg))
+    with pytest.raises(ValueError, match=r"--resume: the checkpoint was trained on other data \(24 original \+ 8 "
+                                         r"augmented samples, fingerprint [0-9a-f]{16}\); this run has 24 \+ 8"):
+        train(TrainConfig(aug=other, steps=4, resume=True, **cfg))
+    assert train(TrainConfig(aug=aug, steps=4, resume=True, **cfg)).exists()  # the same data resumes
