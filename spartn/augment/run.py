@@ -15,6 +15,7 @@ import dataclasses
 import os
 import shutil
 import time
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -122,12 +123,11 @@ def augment(
     digest = params_hash(dataset, attrs)
     nerf_dir = synth_kwargs.get("nerf_dir") if params.synthesizer == "nerf" else None
     todo = [n for n in names if not shard_is_done(shard_path(out, n), digest, _cached_field_hash(nerf_dir, n))]
-    plan = {}
     if nerf_dir is not None and synth_kwargs.get("poses", "calibration") == "calibration":
         from spartn.nerf.demo import check_fields
 
         synth = make_synthesizer("nerf", **synth_kwargs)
-        plan = check_fields(dataset, todo, nerf_dir, synth.config, refit=refit)  # before any output is made
+        check_fields(dataset, todo, nerf_dir, synth.config, refit=refit)  # raises before any output is made
     created = not shard_dir(out).exists()
     shard_dir(out).mkdir(parents=True, exist_ok=True)
     threads = max(1, (os.cpu_count() or 1) // max(1, workers))
@@ -158,17 +158,9 @@ def augment(
         "fit_seconds_total": sum(s["fit_seconds"] for s in stats),
         "wall_seconds": wall,
         # NeRF only: what this run did with each field ({"fitted": 2, "reused": 0, ...}); nerf_dir where saved.
-        "fields": _count(j.get("field") for j in done if j.get("field")),
-        "fields_planned": _count(plan.values()),
+        "fields": dict(Counter(j["field"] for j in done if j.get("field"))),
         "nerf_dir": nerf_dir,
     }
-
-
-def _count(items) -> dict[str, int]:
-    out: dict[str, int] = {}
-    for item in items:
-        out[item] = out.get(item, 0) + 1
-    return out
 
 
 def _selected_demos(dataset: Path, demos: list[int] | None) -> list[str]:
@@ -183,9 +175,7 @@ def _selected_demos(dataset: Path, demos: list[int] | None) -> list[str]:
 
 
 def _check_window(dataset: Path, names: list[str], steps) -> None:
-    """Refuse a step window that selects no step of any chosen demo (before anything is written)."""
-    if steps is None:
-        return
+    """Refuse a step window (None: the static windows) that selects no step of any chosen demo."""
     demos, _ = load_demos(dataset, names, images=False, check=False)
     if any(len(augmentation_steps(d, steps)) for d in demos):
         return
@@ -195,7 +185,8 @@ def _check_window(dataset: Path, names: list[str], steps) -> None:
     def span(v):
         return f"{v[0]}" if v[0] == v[-1] else f"{v[0]}–{v[-1]}"
 
-    raise DatasetError(dataset, None, None, f"steps {steps[0]}-{steps[1]} select no step of any demo (demos have "
+    which = "the static windows" if steps is None else f"steps {steps[0]}-{steps[1]}"
+    raise DatasetError(dataset, None, None, f"{which} select no step of any demo (demos have "
                        f"{span(lengths)} steps, of which the first {span(static)} are before the gripper closes)")
 
 
