@@ -87,7 +87,20 @@ class TrainingData:
             "valid_samples": len(self.valid),
             "image_size": list(self.image_size),
             "load_seconds": round(self.load_seconds, 3),
+            "fingerprint": self.fingerprint(),
         }
+
+    def fingerprint(self) -> str:
+        """sha256 (16 hex) over every sample's action and pose, set by set: what a resumed run must train on
+        again (images are left out to keep it cheap; a changed image set almost always changes a pose too)."""
+        import hashlib
+
+        h = hashlib.sha256()
+        for part in (self.original, self.augmented, self.valid):
+            for t in (part.actions, part.T_world_ee):
+                h.update(str(tuple(t.shape)).encode())
+                h.update(t.contiguous().numpy().tobytes())
+        return h.hexdigest()[:16]
 
 
 def load_training_data(
@@ -102,7 +115,7 @@ def load_training_data(
     list of :class:`Demo` or a §3 file) joins the original set.
     """
     t0 = time.perf_counter()
-    demos, meta = load_demos(data)
+    demos, meta = load_demos(data, kind="demonstrations")
     valid_names = set(meta.valid)
     train = [d for d in demos if d.name not in valid_names]
     valid = [d for d in demos if d.name in valid_names]
@@ -114,7 +127,7 @@ def load_training_data(
         raise DatasetError(data, None, None, "no training samples")
     aug_demos: list[Demo] = []
     if aug is not None:
-        aug_demos, aug_meta = load_demos(aug)
+        aug_demos, aug_meta = load_demos(aug, kind="augmented")
         _check_scale(aug, aug_meta.action_scale, scale)
         aug_demos = [d for d in aug_demos if d.name not in valid_names]
     for path, ds in ((data, train), (aug, aug_demos)):

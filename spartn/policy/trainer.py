@@ -241,7 +241,6 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
     """
     cfg = config
     out = Path(cfg.out)
-    out.mkdir(parents=True, exist_ok=True)
     ckpt_path = out / CHECKPOINT_NAME
     device = torch.device(cfg.device or "cpu")
     if data is None:
@@ -252,6 +251,7 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
             elif source is not None:
                 extras += list(source)
         data = load_training_data(cfg.data, cfg.aug, extras or None)
+    out.mkdir(parents=True, exist_ok=True)  # only once the inputs have been read: a bad one leaves no folder
 
     with _torch_settings(cfg.threads):
         torch.manual_seed(cfg.seed)
@@ -268,7 +268,7 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
         step, log = 0, []
         if cfg.resume and ckpt_path.exists():
             ckpt = torch.load(ckpt_path, map_location=device, weights_only=False)
-            _check_resumable(ckpt, cfg)
+            _check_resumable(ckpt, cfg, data)
             model.load_state_dict(ckpt.get("raw_model", ckpt["model"]))
             optimizer.load_state_dict(ckpt["optimizer"])
             if scheduler is not None and "scheduler" in ckpt:
@@ -345,8 +345,15 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
     return ckpt_path
 
 
-def _check_resumable(ckpt: dict, cfg: TrainConfig) -> None:
+def _check_resumable(ckpt: dict, cfg: TrainConfig, data=None) -> None:
+    """A checkpoint resumes only the run it came from: same settings and, when it records them, the same data."""
     old = ckpt.get("train_config", {})
+    was = ckpt.get("data", {}).get("fingerprint")
+    if data is not None and was is not None and was != data.fingerprint():
+        d = ckpt["data"]
+        raise ValueError(f"--resume: the checkpoint was trained on other data ({d['original_samples']} original + "
+                         f"{d['augmented_samples']} augmented samples, fingerprint {was}); this run has "
+                         f"{len(data.original)} + {len(data.augmented)}, fingerprint {data.fingerprint()}")
     for key in ("encoder", "loss", "batch", "proprio", "time_input", "horizon", "seed", "ema", "lr_schedule"):
         if key in old and old[key] != getattr(cfg, key) and not (
             isinstance(old[key], list) and tuple(old[key]) == getattr(cfg, key)
