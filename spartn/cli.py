@@ -404,8 +404,12 @@ def augment(
     out: Annotated[Path, typer.Option(help="Augmented HDF5 to write.")] = Path("aug.hdf5"),
     synth: Annotated[str, typer.Option(help="Synthesizer: nerf | homography | oracle.")] = "nerf",
     n_aug: Annotated[int, typer.Option(help="Augmented samples per step (N_aug).")] = 100,
-    alpha: Annotated[float, typer.Option(help="Rotation bound α, radians (sim 0.2, real 0.05).")] = 0.2,
-    beta: Annotated[float, typer.Option(help="Translation bound β, metres (sim 0.003, real 0.0004).")] = 0.003,
+    alpha: Annotated[str, typer.Option(
+        help="Rotation bound α, radians (sim 0.2, real 0.05), or auto: --noise-multiple × the demos' p90 "
+             "rotation per step.")] = "0.2",
+    beta: Annotated[str, typer.Option(
+        help="Translation bound β, metres (sim 0.003, real 0.0004), or auto (as --alpha auto).")] = "0.003",
+    noise_multiple: Annotated[float, typer.Option(help="c of --alpha/--beta auto (c × p90 per step).")] = 1.0,
     steps: Annotated[str, typer.Option(help="Inclusive window A-B, or 'static' (before the gripper closes).")] = "5-13",
     demos: Annotated[str | None, typer.Option(help="Demo indices, e.g. 0-9 (default all).")] = None,
     nerfs: Annotated[Path | None, typer.Option(
@@ -442,15 +446,38 @@ def augment(
         raise SpartnInputError(f"--renderer {renderer!r}: choose splat or volume")
     if fill not in ("black", "edge"):
         raise SpartnInputError(f"--fill {fill!r}: choose black or edge")
-    if n_aug < 1 or alpha < 0 or beta < 0:
-        raise SpartnInputError("--n-aug must be ≥ 1 and --alpha/--beta ≥ 0")
+    import json as _json
+
+    from spartn.augment.noise import resolve_noise
+
+    def bound(name: str, text: str):
+        if text == "auto":
+            return text
+        try:
+            value = float(text)
+        except ValueError:
+            raise SpartnInputError(f"--{name} {text!r}: a number or auto") from None
+        if value < 0:
+            raise SpartnInputError(f"--{name} must be ≥ 0, got {text}")
+        return value
+
+    if n_aug < 1:
+        raise SpartnInputError("--n-aug must be ≥ 1")
+    alpha_v, beta_v = bound("alpha", alpha), bound("beta", beta)
+    try:
+        alpha_v, beta_v, noise_record = resolve_noise(data, alpha_v, beta_v, noise_multiple)
+    except ValueError as err:
+        raise SpartnInputError(str(err)) from None
+    if noise_record:
+        typer.echo(f"noise from the demos' p90 step × {noise_multiple:g}: α = {alpha_v:.4f} rad, β = {beta_v:.4f} m")
     window = None
     if steps != "static":
         rng_steps = parse_range(steps)
         window = (min(rng_steps), max(rng_steps))
     try:
-        params = AugmentParams(synthesizer=synth, n_aug=n_aug, alpha=alpha, beta=beta, steps=window, seed=seed,
-                               pivot=pivot, label=label, label_k=label_k)
+        params = AugmentParams(synthesizer=synth, n_aug=n_aug, alpha=alpha_v, beta=beta_v, steps=window, seed=seed,
+                               pivot=pivot, label=label, label_k=label_k,
+                               noise_auto=_json.dumps(noise_record) if noise_record else "")
     except ValueError as e:
         raise SpartnInputError(f"--pivot/--label: {e}") from None
     from spartn.data import StaleArtefactError

@@ -65,6 +65,9 @@ class AugmentParams:
     label: str = "paper"
     #: ``future``'s K: the demo pose K steps ahead.
     label_k: int = 3
+    #: JSON record of ``--alpha/--beta auto`` (:mod:`spartn.augment.noise`): which bound was derived from the demos'
+    #: p90 step and from what; empty when both were given as numbers.
+    noise_auto: str = ""
 
     def __post_init__(self):
         self.pivot = resolve_pivot(self.pivot)

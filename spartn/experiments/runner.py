@@ -319,11 +319,16 @@ def run_experiment(
                 info_all[synth] = info
                 continue
             _log(quiet, f"augment: {synth}, N_aug={aug_cfg['n_aug']}")
+            from spartn.augment.noise import resolve_noise
+
+            alpha, beta, noise_record = resolve_noise(demos_path, aug_cfg["alpha"], aug_cfg["beta"],
+                                                      float(aug_cfg.get("noise_multiple", 1.0)))
             params = AugmentParams(
                 synthesizer=synth,
                 n_aug=int(aug_cfg["n_aug"]),
-                alpha=float(aug_cfg["alpha"]),
-                beta=float(aug_cfg["beta"]),
+                alpha=alpha,
+                beta=beta,
+                noise_auto=json.dumps(noise_record) if noise_record else "",
                 steps=tuple(aug_cfg["window"]),
                 seed=int(aug_cfg["seed"]),
                 pivot=aug_cfg.get("pivot", "ee"),
