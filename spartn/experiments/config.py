@@ -10,7 +10,7 @@ import tomllib
 from pathlib import Path
 
 PROFILE_DIR = Path(__file__).parent / "profiles"
-PROFILES = ("quick", "paper-lite", "paper")
+PROFILES = ("quick", "paper-lite", "paper-lite-imgaug", "paper")
 
 
 def profile_path(name: str) -> Path:

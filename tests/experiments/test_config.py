@@ -30,12 +30,22 @@ def test_every_profile_says_whether_the_time_input_is_on(name):
     assert load_profile(name, ["train.time_input=true"])["train"]["time_input"] is True
 
 
-def test_paper_lite_has_every_method_and_three_seeds():
+def test_paper_lite_follows_the_protocol():
+    """DESIGN §5: Table 1's methods, 4 seeds, >= 100 episodes per held-out set per seed; Table 2's -imgaug rows in
+    their own profile."""
+    from spartn.experiments.runner import trials_per_object
+    from spartn.sim.objects import resolve_objects
+
     config = load_profile("paper-lite")
-    names = set(config["methods"]["run"])
-    assert {"bc", "bc-imgaug", "ha", "dart", "spartn", "spartn-oracle", "dagger"} <= names
-    assert len(config["experiment"]["seeds"]) >= 3
+    assert {"bc", "ha", "dart", "spartn", "spartn-oracle", "dagger"} <= set(config["methods"]["run"])
+    assert len(config["experiment"]["seeds"]) >= 4
     assert set(config["eval"]["sets"]) == {"heldout-id", "heldout-ood"}
+    for set_name in config["eval"]["sets"]:
+        n = len(resolve_objects(set_name))
+        assert n * trials_per_object(config["eval"], n) >= 100
+    imgaug = load_profile("paper-lite-imgaug")
+    assert {"bc-imgaug", "spartn-imgaug"} <= set(imgaug["methods"]["run"])
+    assert imgaug["collect"] == config["collect"] and imgaug["augment"] == config["augment"]
 
 
 def test_overrides_are_parsed_and_checked():
