@@ -428,7 +428,8 @@ def augment(
              "hand, 10.5 cm behind the fingertips, the paper's), or x,y,z metres in the ee frame.")] = "ee",
     label: Annotated[str, typer.Option(
         help="Corrective label rule: paper (Eq. 6, one step back), future (the demo pose --label-k steps ahead) "
-             "or deadline (the correction spread over the demo's steps left).")] = "paper",
+             "deadline (the correction spread over the demo's steps left) or expert (simulator demos only: the "
+             "scripted expert re-plans at each perturbed pose).")] = "paper",
     label_k: Annotated[int, typer.Option(help="K of --label future.")] = 3,
     workers: Annotated[int, typer.Option(help="Local worker processes.")] = 1,
     ray: Annotated[str | None, typer.Option(help="'local' or a Ray address: one task per demo.")] = None,

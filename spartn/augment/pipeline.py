@@ -44,6 +44,9 @@ from spartn.geometry import (
     sample_noise,
 )
 
+#: The simulator-only rule: a labeler re-plans with the scripted expert at each perturbed pose (spartn.sim.labels).
+EXPERT_RULE = "expert"
+
 #: The paper's simulation window ("timesteps 5–13", following GA-DDPG's DART setting), inclusive.
 BENCHMARK_WINDOW = (5, 13)
 
@@ -71,8 +74,8 @@ class AugmentParams:
 
     def __post_init__(self):
         self.pivot = resolve_pivot(self.pivot)
-        if self.label not in LABEL_RULES:
-            raise ValueError(f"label {self.label!r}: choose one of {', '.join(LABEL_RULES)}")
+        if self.label not in (*LABEL_RULES, EXPERT_RULE):
+            raise ValueError(f"label {self.label!r}: choose one of {', '.join((*LABEL_RULES, EXPERT_RULE))}")
         if self.label_k < 1:
             raise ValueError(f"label_k must be >= 1, got {self.label_k}")
 
@@ -134,8 +137,13 @@ def augment_demo(
     state,
     params: AugmentParams,
     action_scale: np.ndarray,
+    labeler=None,
+    label_state=None,
 ) -> tuple[Demo, dict]:
     """Make the augmented samples of one demo (Alg. 1 lines 10–20).
+
+    ``labeler`` / ``label_state`` (``label = "expert"`` only): ``labeler.label(label_state, T_world_eetilde, k)``
+    returns the normalised labels of the perturbed poses of step k.
 
     Returns:
         (augmented Demo with ``extras = {source_step (M,), perturbation (M, 6)}``, stats with ``samples``,
@@ -156,9 +164,15 @@ def augment_demo(
         eps = T_ee_pivot @ sample_noise(rng, params.n_aug, params.alpha, beta) @ T_pivot_ee
         T_world_eetilde = perturb(demo.T_world_ee[k], eps)
         T_ee_eedes, gripper = decode_action(demo.actions[k], action_scale)
-        T_label = label_at_step(params.label, eps, demo.T_world_ee, T_ee_eedes, int(k), grasp_step, params.label_k)
-        label = encode_action(T_label, np.full(params.n_aug, gripper), action_scale)
-        label, was_clipped = clip_action(label)
+        if params.label == EXPERT_RULE:
+            if labeler is None:
+                raise ValueError("label 'expert' needs a labeler (spartn.sim.labels.ExpertLabeler)")
+            label, was_clipped = clip_action(labeler.label(label_state, T_world_eetilde, int(k)))
+        else:
+            T_label = label_at_step(params.label, eps, demo.T_world_ee, T_ee_eedes, int(k), grasp_step,
+                                    params.label_k)
+            label = encode_action(T_label, np.full(params.n_aug, gripper), action_scale)
+            label, was_clipped = clip_action(label)
         clipped += int(was_clipped.sum())
         rendered = synth.render(state, T_world_eetilde @ camera.T_ee_cam)
         images.append(np.where(mask, demo.images[k][None], rendered).astype(np.uint8))

@@ -50,8 +50,19 @@ def fit_and_augment(demo, meta, synth, params: AugmentParams) -> tuple:
     ``fit_seconds`` and ``augment_seconds``). The synthesizer's state is closed afterwards (oracle scenes)."""
     t0 = time.perf_counter()
     state = synth.fit(demo, meta.camera, meta.gripper_mask)
+    labeler = label_state = None
+    if params.label == "expert":  # simulator only, like the oracle synthesizer
+        from spartn.sim.labels import ExpertLabeler
+
+        labeler = ExpertLabeler()
+        label_state = labeler.fit(demo)
     t1 = time.perf_counter()
-    out, stats = augment_demo(demo, meta.camera, meta.gripper_mask, synth, state, params, meta.action_scale)
+    try:
+        out, stats = augment_demo(demo, meta.camera, meta.gripper_mask, synth, state, params, meta.action_scale,
+                                  labeler, label_state)
+    finally:
+        if label_state is not None:
+            label_state.close()
     stats.update(fit_seconds=t1 - t0, augment_seconds=time.perf_counter() - t1)
     if getattr(state, "field_action", ""):  # NeRF: what happened to the cached field, and which one was used
         stats.update(field=state.field_action, field_hash=state.field.input_hash)

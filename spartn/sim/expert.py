@@ -8,7 +8,8 @@ from the current hand and do not turn the wrist camera upside down, the nearest 
 Each step's label is the SE(3) delta from the current pose to the next waypoint, clipped to the action bounds
 (±6 cm, ±π/6 per axis) and nothing tighter. Every call re-plans from the current state with the *remaining*
 steps as the deadline (``max(HORIZON − t, 1)``), so DART's and DAgger's off-path states get a correction spread
-over the steps that are left, as GA-DDPG's re-planned labels are.
+over the steps that are left, as GA-DDPG's re-planned labels are. The grasp too is chosen again at every call,
+so an action is a function of the state and the step alone.
 
 :class:`StepCappedExpert` is the earlier expert (least rotation from the current hand, per-step caps of
 2.5 cm / 0.12 rad, no deadline). Its demos rotate a median 1.4° a step, and on its benchmark DAgger scored below
@@ -20,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from spartn.geometry import GRIPPER_CLOSE, GRIPPER_OPEN, clip_action, decode_action, encode_action, invert, make_pose
+from spartn.geometry import GRIPPER_CLOSE, GRIPPER_OPEN, clip_action, encode_action, invert, make_pose
 from spartn.sim.grasps import gripper_corners, load_grasps
 from spartn.sim.scene import IK_TOLERANCE_POS, IK_TOLERANCE_ROT, TABLE_TOP_Z, pose_error
 
@@ -223,10 +224,8 @@ MAX_HAND_ROTATION = np.pi / 2
 UPSIDE_DOWN_Z = 0.3
 #: Weights of the joint-space distance (OMG's ``link_smooth_weight`` favours the proximal joints).
 JOINT_WEIGHTS = np.array([1.0, 1.0, 1.0, 1.0, 0.5, 0.5, 0.5])
-#: A hand farther than this from where the last label should have taken it has been moved off the plan (DART noise,
-#: a policy's own action): the grasp is chosen again from the visited state.
-OFF_PLAN_POS = 0.005
-OFF_PLAN_ROT = 0.03
+#: Cost per metre of contact depth shallower than mid-pad (2 cm behind the fingertips), in joint-space radians.
+DEPTH_COST = 20.0
 #: Steps past the horizon after which the expert closes wherever it is (the episode then fails honestly).
 OVERTIME = 4
 
@@ -284,17 +283,17 @@ class Expert:
     def reset(self) -> None:
         self._key = None
         self._T_obj_grasp: np.ndarray | None = None
-        self._T_world_obj_at_plan: np.ndarray | None = None
-        self._expected: np.ndarray | None = None
         self.grasp_switches = 0
 
     # ------------------------------------------------------------------ grasp choice
-    def candidates(self, scene) -> np.ndarray:
-        """``T_obj_grasp`` (G, 4, 4) the object's grasps (and their 180° flips) that clear the table."""
+    def candidates(self, scene) -> tuple[np.ndarray, np.ndarray]:
+        """(``T_obj_grasp`` (G, 4, 4), contact depth (G,)) of the object's grasps (and their 180° flips) that clear
+        the table."""
         G, _, depth = load_grasps(scene.obj)
         T_world_obj = scene.object_pose()
         if len(G):
             G = np.concatenate([G, G @ _rz(np.pi)])  # the Panda's fingers are symmetric
+            depth = np.concatenate([depth, depth])
             Tw = T_world_obj @ G
             corners = gripper_corners()
             back = make_pose(np.eye(3), np.array([0.0, 0.0, -self.standoff]))
@@ -302,16 +301,20 @@ class Expert:
             zmin = np.minimum(
                 np.min(np.einsum("gij,kj->gki", Tw[:, :3, :3], corners)[..., 2], axis=1) + Tw[:, 2, 3],
                 np.min(np.einsum("gij,kj->gki", Tpre[:, :3, :3], corners)[..., 2], axis=1) + Tpre[:, 2, 3])
-            G = G[zmin > TABLE_TOP_Z + TABLE_CLEARANCE]
+            keep = zmin > TABLE_TOP_Z + TABLE_CLEARANCE
+            G, depth = G[keep], depth[keep]
         if len(G) == 0:  # a flat object: no antipodal pair clears the table; pinch it from above
             G = flat_grasps(scene, T_world_obj)
-        return G
+            depth = np.zeros(len(G))
+        return G, depth
 
     def choose_grasp(self, scene) -> np.ndarray | None:
         """GA-DDPG's rule from the current state: ≤ 90° of hand rotation, camera not upside down, nearest in
         (weighted) joint space among the ``check_ik`` candidates nearest in SE(3) whose grasp and pre-grasp the
-        IK reaches. Returns ``T_obj_grasp`` (4, 4) or None."""
-        G = self.candidates(scene)
+        IK reaches, plus a preference for mid-pad contacts (``DEPTH_COST`` per metre shallower than 2 cm, as the
+        earlier expert had), which keeps the choice from sliding to shallower variants of the same finger pair as the
+        hand closes in. Returns ``T_obj_grasp`` (4, 4) or None."""
+        G, depth = self.candidates(scene)
         if len(G) == 0:
             return None
         T_world_obj, T_world_ee = scene.object_pose(), scene.ee_pose()
@@ -336,7 +339,7 @@ class Expert:
             q = scene.ik_solution(T_pre_i)
             if q is None or not scene.ik_reachable(Tw[i]):
                 continue
-            cost = float(np.linalg.norm(JOINT_WEIGHTS * (q - q_now)))
+            cost = float(np.linalg.norm(JOINT_WEIGHTS * (q - q_now))) + DEPTH_COST * (0.02 - depth[i])
             if cost < best_cost:
                 best, best_cost = G[i], cost
         return best if best is not None else G[order[0]]
@@ -346,18 +349,13 @@ class Expert:
         if key != self._key:
             self.reset()
             self._key = key
-        T_world_obj = scene.object_pose()
-        moved = self._T_world_obj_at_plan is None or any(
-            e > tol for e, tol in zip(pose_error(self._T_world_obj_at_plan, T_world_obj), (0.005, 0.05), strict=True))
-        off_plan = self._expected is not None and any(
-            e > tol for e, tol in zip(pose_error(self._expected, scene.ee_pose()), (OFF_PLAN_POS, OFF_PLAN_ROT),
-                                      strict=True))
-        if self._T_obj_grasp is None or moved or off_plan:
-            new = self.choose_grasp(scene)
-            if self._T_obj_grasp is not None and new is not None and not np.allclose(new, self._T_obj_grasp):
-                self.grasp_switches += 1
-            self._T_obj_grasp = new
-            self._T_world_obj_at_plan = T_world_obj
+        # Chosen again at every call, from the current state only: the label is then a function of the state and
+        # the steps left, the same in a demo, at a DART state, a DAgger state or a SPARTN perturbation (a choice
+        # kept from an earlier state would make the labels depend on history no policy can see).
+        new = self.choose_grasp(scene)
+        if self._T_obj_grasp is not None and new is not None and not np.allclose(new, self._T_obj_grasp):
+            self.grasp_switches += 1
+        self._T_obj_grasp = new
         return self._T_obj_grasp
 
     # ------------------------------------------------------------------ acting
@@ -382,12 +380,9 @@ class Expert:
         """The expert's normalised 7-D action at the scene's current state (re-planned; clipped to [−1, 1])."""
         T_world_target, close = self.target(scene)
         if close:
-            self._expected = None
             return encode_action(np.eye(4), GRIPPER_CLOSE, scene.action_scale)
-        T_world_ee = scene.ee_pose()
-        action, _ = clip_action(encode_action(invert(T_world_ee) @ T_world_target, GRIPPER_OPEN, scene.action_scale))
-        T_ee_eedes, _ = decode_action(action, scene.action_scale)
-        self._expected = T_world_ee @ T_ee_eedes
+        action, _ = clip_action(encode_action(invert(scene.ee_pose()) @ T_world_target, GRIPPER_OPEN,
+                                              scene.action_scale))
         return action
 
 

@@ -116,3 +116,29 @@ def test_pipeline_writes_the_chosen_rule_and_records_it(small_dataset):
     early = k < 4  # with one step left (k = 4) the two rules agree; before, they must differ
     assert np.abs(out_paper.actions[early] - out.actions[early]).max() > 1e-3
     np.testing.assert_allclose(out_paper.actions[k == 4], out.actions[k == 4], atol=1e-6)
+
+
+def test_expert_labels_without_noise_are_the_demos_own_actions(tmp_path):
+    """The `expert` rule re-plans at the perturbed pose; at ε = I that is the demo's state, so the label is the
+    action the same (noise-free, deterministic) expert recorded there."""
+    from spartn.augment import AugmentParams, augment_demo
+    from spartn.data import load_demos
+    from spartn.sim.collect import collect
+    from spartn.sim.labels import ExpertLabeler
+    from tests.augment.test_pipeline import ConstantSynth
+
+    path = collect("random_010", episodes=1, seed=4, out=tmp_path / "d.hdf5", quiet=True)
+    (demo,), meta = load_demos(path)
+    synth, labeler = ConstantSynth(), ExpertLabeler()
+    state = labeler.fit(demo)
+    try:
+        still = AugmentParams(synthesizer=synth.name, n_aug=2, steps=(5, 8), alpha=0.0, beta=0.0, label="expert")
+        out, _ = augment_demo(demo, meta.camera, meta.gripper_mask, synth, synth.fit(demo, meta.camera, None),
+                              still, meta.action_scale, labeler, state)
+        np.testing.assert_allclose(out.actions, demo.actions[out.extras["source_step"]], atol=2e-3)
+        noisy = AugmentParams(synthesizer=synth.name, n_aug=2, steps=(5, 8), alpha=0.2, beta=0.003, label="expert")
+        out, _ = augment_demo(demo, meta.camera, meta.gripper_mask, synth, synth.fit(demo, meta.camera, None),
+                              noisy, meta.action_scale, labeler, state)
+        assert np.abs(out.actions - demo.actions[out.extras["source_step"]]).max() > 0.05
+    finally:
+        state.close()
