@@ -147,3 +147,104 @@ def test_solve_rejects_degenerate_input():
         g.solve_scale_and_frame(T, T)
     with pytest.raises(ValueError, match="matching"):
         g.solve_scale_and_frame(T[:1], T[:1])
+
+
+# ---- edges the properties above leave open (found by mutation testing, docs/testing.md) ----------------------
+
+
+def test_make_pose_broadcasts_rotations_and_translations():
+    R = Rotation.from_euler("z", [[0.1], [0.2], [0.3]]).as_matrix()
+    t = np.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]])
+    one_R = g.make_pose(R[0], t)  # (3, 3) with (2, 3) → (2, 4, 4)
+    assert one_R.shape == (2, 4, 4)
+    np.testing.assert_array_equal(one_R[:, :3, :3], np.broadcast_to(R[0], (2, 3, 3)))
+    np.testing.assert_array_equal(one_R[:, :3, 3], t)
+    one_t = g.make_pose(R, t[0])  # (3, 3, 3) with (3,) → (3, 4, 4)
+    assert one_t.shape == (3, 4, 4)
+    np.testing.assert_array_equal(one_t[:, :3, 3], np.broadcast_to(t[0], (3, 3)))
+    np.testing.assert_array_equal(one_t[:, 3], np.broadcast_to([0.0, 0, 0, 1], (3, 4)))
+
+
+def test_single_and_nested_batches():
+    """Every function takes (..., 4, 4): one pose, and a (2, 3) batch, give the per-pose answers."""
+    rng = np.random.default_rng(0)
+    T = random_poses(rng, 6).reshape(2, 3, 4, 4)
+    v = g.pose_to_vector(T)
+    assert v.shape == (2, 3, 6)
+    np.testing.assert_allclose(v[1, 2], g.pose_to_vector(T[1, 2]), atol=1e-15)
+    np.testing.assert_allclose(g.pose_from_vector(v), T, atol=1e-12)
+    pos, quat = g.pos_quat_from_pose(T)
+    assert pos.shape == (2, 3, 3) and quat.shape == (2, 3, 4)
+    np.testing.assert_allclose(g.pose_from_pos_quat(pos[0, 1], quat[0, 1]), T[0, 1], atol=1e-12)
+    np.testing.assert_allclose(g.pose_from_pos_quat(pos, quat), T, atol=1e-12)
+    assert g.rotation_angle(T[..., :3, :3]).shape == (2, 3)
+
+
+def test_low_precision_inputs_are_computed_in_float64():
+    """float32 inputs (HDF5 stores poses as float32) are widened first: the answers are the float64 answers of
+    the widened values, in float64."""
+    rng = np.random.default_rng(1)
+    T32 = random_poses(rng, 5, trans=3.0).astype(np.float32)
+    T64 = T32.astype(np.float64)
+    inv = g.invert(T32)
+    assert inv.dtype == np.float64
+    np.testing.assert_allclose(inv, g.invert(T64), rtol=0, atol=1e-15)
+    pos, quat = g.pos_quat_from_pose(T32)
+    assert pos.dtype == np.float64 and quat.dtype == np.float64
+    H = T64.copy()
+    H[:, :3, 3] *= 3.7
+    b32, F32 = g.solve_scale_and_frame(T32, H.astype(np.float32))
+    b64, F64 = g.solve_scale_and_frame(T64, H.astype(np.float32).astype(np.float64))
+    assert b32 == b64
+    np.testing.assert_allclose(F32, F64, rtol=0, atol=1e-13)
+
+
+def test_rotation_angle_known_values():
+    R = Rotation.from_rotvec([[0.0, 0.0, 0.3], [0.5, 0.0, 0.0], [0.0, 0.0, 0.0]]).as_matrix()
+    np.testing.assert_allclose(g.rotation_angle(R), [0.3, 0.5, 0.0], atol=1e-12)
+    assert g.rotation_angle(R[0]).shape == ()
+
+
+def test_clip_action_clips_to_unit_box_and_flags_rows():
+    a = np.array([[0.5, -0.2, 0.0, 0.1, 0.9, -1.0, 1.0], [1.5, 0.0, 0.0, 0.0, 0.0, -3.0, -1.0]])
+    clipped, was = g.clip_action(a)
+    np.testing.assert_array_equal(clipped[0], a[0])  # ±1 exactly is inside
+    np.testing.assert_array_equal(clipped[1], [1.0, 0.0, 0.0, 0.0, 0.0, -1.0, -1.0])
+    np.testing.assert_array_equal(was, [False, True])
+    one, flag = g.clip_action([0.0, 0.0, 0.0, 0.0, 0.0, 2.0, 1.0])
+    assert one.shape == (7,) and flag.shape == () and bool(flag)
+
+
+def test_decode_uses_the_given_action_scale():
+    scale = np.array([0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 1.0])
+    T, grip = g.decode_action(np.array([0.5, -0.5, 1.0, 0.0, 0.0, 0.0, 1.0]), scale)
+    np.testing.assert_allclose(T[:3, 3], [0.05, -0.1, 0.3], atol=1e-15)
+    assert grip == 1.0
+    for bad in ([0.06, 0.06, 0.0, 0.5, 0.5, 0.5, 1.0], [0.06] * 6 + [-1.0]):
+        with pytest.raises(ValueError, match="7 positive"):
+            g.decode_action(np.zeros(7), bad)
+
+
+def test_noise_rejects_each_negative_bound():
+    for alpha, beta in ((-0.1, 0.0), (0.0, -0.1)):
+        with pytest.raises(ValueError, match="non-negative"):
+            g.sample_noise(np.random.default_rng(0), 2, alpha, beta)
+
+
+def test_world_to_nerf_camera_defaults_to_the_simulation_frame():
+    T = random_poses(np.random.default_rng(2), 3)
+    np.testing.assert_array_equal(g.world_to_nerf_camera(T, np.eye(4)), T)  # sim: T_nerf_world = I, β = 1
+
+
+def test_solve_scale_edges():
+    rng = np.random.default_rng(3)
+    T_world_cam = random_poses(rng, 2, trans=0.01)  # two frames, centimetres apart: still observable
+    beta, _ = g.solve_scale_and_frame(T_world_cam, _colmap_like(T_world_cam, 2.5, np.eye(4)))
+    assert abs(beta - 2.5) < 1e-9
+    with pytest.raises(ValueError, match="matching"):
+        g.solve_scale_and_frame(random_poses(rng, 3), random_poses(rng, 4))
+    # COLMAP moving at right angles to calibration: Σ⟨x, y⟩ = 0, so β = 0 is refused like a negative one.
+    A = np.stack([np.eye(4), g.make_pose(np.eye(3), [0.1, 0.0, 0.0])])
+    B = np.stack([np.eye(4), g.make_pose(np.eye(3), [0.0, 0.1, 0.0])])
+    with pytest.raises(ValueError, match="non-positive"):
+        g.solve_scale_and_frame(A, B)

@@ -118,6 +118,15 @@ def _augment_key(aug_cfg: dict, synth: str) -> dict:
     return key
 
 
+def _augment_unit_key(col: dict, nerf_cfg: dict, aug_cfg: dict, synth: str) -> dict:
+    """Cache key of ``synth``'s augmented set: the demos it augments (collect), its own augment settings, and for
+    the NeRF synthesizer the fields it renders with (the nerf settings). HA and the oracle never read a field."""
+    key = {"collect": col, "augment": _augment_key(aug_cfg, synth), "synth": synth}
+    if synth == "nerf":
+        key["nerf"] = nerf_cfg
+    return key
+
+
 def _log(quiet: bool, msg: str) -> None:
     if not quiet:
         from rich.console import Console
@@ -284,9 +293,11 @@ def run_experiment(
         info_all, ran = {}, 0
         for synth in synths:
             unit = out / "augment" / synth
-            key = {"collect": col, "nerf": config.get("nerf", {}), "augment": _augment_key(aug_cfg, synth),
-                   "synth": synth}
-            if (info := cache.done("augment", unit, key)) is not None:
+            key = _augment_unit_key(col, config.get("nerf", {}), aug_cfg, synth)
+            # Runs made before the NeRF settings left the HA and oracle keys keep their sets.
+            legacy = {"collect": col, "nerf": config.get("nerf", {}), "augment": _augment_key(aug_cfg, synth),
+                      "synth": synth}
+            if (info := cache.done("augment", unit, key, legacy)) is not None:
                 info_all[synth] = info
                 continue
             _log(quiet, f"augment: {synth}, N_aug={aug_cfg['n_aug']}")
@@ -350,6 +361,11 @@ def run_experiment(
                 paths = {k: os.path.relpath(job[k], out) if job[k] else None for k in ("data", "aug", "out")}
                 key = {"job": {**job, **paths}, "collect": col, "augment": aug_key}
                 legacy = {"job": job, "collect": col, "augment": aug_key}
+                if m.synthesizer == "nerf":
+                    # The NeRF set is made from the fields: their settings decide this policy's data too. (No
+                    # legacy key here: a policy cached without them may have been trained on other fields.)
+                    key["nerf"] = config.get("nerf", {})
+                    legacy = None
                 if cache.done("train", policy_dir(m, seed), key, legacy) is None:
                     jobs.append({**job, "threads": threads, "_unit": str(policy_dir(m, seed)), "_key": key})
         _log(quiet, f"train: {len(jobs)} BC policies ({tr['encoder']}, {tr['steps']} steps)")

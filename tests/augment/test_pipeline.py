@@ -24,6 +24,29 @@ class ConstantSynth:
         return np.full((len(T_world_cam), *state, 3), 7, np.uint8)
 
 
+class PoseSynth:
+    """Renders the camera pose it is asked for (the translation, in 0.01 mm steps mod 256, as the three colour
+    channels) and records every pose, so a test sees exactly where the pipeline put the camera."""
+
+    name = "pose"
+
+    def __init__(self, rotation_only: bool = False):
+        self.rotation_only = rotation_only
+        self.asked: list[np.ndarray] = []
+
+    def fit(self, demo, camera, mask):
+        return (camera.height, camera.width)
+
+    def render(self, state, T_world_cam):
+        T_world_cam = np.asarray(T_world_cam)
+        self.asked.append(T_world_cam.copy())
+        return np.broadcast_to(encode_translation(T_world_cam)[:, None, None, :], (len(T_world_cam), *state, 3))
+
+
+def encode_translation(T_world_cam: np.ndarray) -> np.ndarray:
+    return (np.round(T_world_cam[:, :3, 3] * 1e5).astype(np.int64) % 256).astype(np.uint8)
+
+
 def _augment(small_dataset, synth, **kw):
     path, _, meta = small_dataset
     demo = load_demos(path, ["demo_1"])[0][0]
@@ -72,6 +95,40 @@ def test_labels_reach_the_expert_target(small_dataset, pivot):
         assert np.all(np.abs(out.extras["perturbation"][:, 3:]) <= 0.2 + 1e-9)
     if pivot == "ee":
         assert np.all(np.abs(out.extras["perturbation"][:, :3]) <= 0.003)
+
+
+@pytest.mark.parametrize("pivot", ["ee", "hand"])
+def test_render_pose_is_the_perturbed_camera(small_dataset, pivot):
+    """DESIGN §2 / Alg. 1 line 15: the synthesizer renders at T_world_camtilde = T_world_ee[k] @ ε @ T_ee_cam, and
+    the rendered image (outside the gripper mask) is what it returned for that pose."""
+    synth = PoseSynth()
+    demo, meta, out, _, _ = _augment(small_dataset, synth, alpha=0.2, beta=0.003, pivot=pivot)
+    k = out.extras["source_step"]
+    eps = pose_from_vector(out.extras["perturbation"])
+    T_ee_cam = meta.camera.T_ee_cam
+    expected = demo.T_world_ee[k] @ eps @ T_ee_cam
+    asked = np.concatenate(synth.asked)
+    np.testing.assert_allclose(asked, expected, atol=1e-12)
+    # ... which is not the recorded camera: ε moved it by up to ~|t_ee_cam|·α (here ~2 cm), never by 0.
+    shift = np.linalg.norm(asked[:, :3, 3] - (demo.T_world_ee[k] @ T_ee_cam)[:, :3, 3], axis=1)
+    assert shift.min() > 1e-4 and shift.max() > 5e-3
+    m = meta.gripper_mask
+    np.testing.assert_array_equal(out.images[:, ~m], np.repeat(encode_translation(expected)[:, None], (~m).sum(), 1))
+
+
+def test_rotation_only_render_pose_keeps_the_optical_centre(small_dataset):
+    """HA (rotation_only): the camera turns about its own centre (ε = T_ee_cam R T_cam_ee), and it is that camera,
+    out.T_world_ee @ T_ee_cam, that the synthesizer is asked to render."""
+    synth = PoseSynth(rotation_only=True)
+    demo, meta, out, _, _ = _augment(small_dataset, synth, alpha=0.2, beta=0.003)
+    k = out.extras["source_step"]
+    T_ee_cam = meta.camera.T_ee_cam
+    asked = np.concatenate(synth.asked)
+    np.testing.assert_allclose(asked, out.T_world_ee @ T_ee_cam, atol=1e-12)
+    cam = demo.T_world_ee[k] @ T_ee_cam
+    np.testing.assert_allclose(asked[:, :3, 3], cam[:, :3, 3], atol=1e-12)
+    angle = Rotation.from_matrix((invert(cam) @ asked)[:, :3, :3]).magnitude()
+    assert angle.min() > 1e-3 and angle.max() <= 0.2 * np.sqrt(3) + 1e-9
 
 
 def test_pivot_point_stays_put_and_the_fingertips_swing(small_dataset):

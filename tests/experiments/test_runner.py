@@ -112,3 +112,123 @@ def test_augment_cache_key_follows_the_pivot_only_where_it_matters():
     edge = {**base, "ha_fill": "edge"}
     assert _augment_key(edge, "homography") == edge and _augment_key(edge, "nerf") == base
     assert _augment_key({**base, "ha_fill": "black"}, "homography") == base
+
+
+def _sha(path) -> str:
+    import hashlib
+    from pathlib import Path
+
+    p = Path(path)
+    files = sorted(p.rglob("*")) if p.is_dir() else [p]
+    return hashlib.sha256(b"".join(f.read_bytes() for f in files if f.is_file())).hexdigest()[:12]
+
+
+def _fake_stages(monkeypatch, calls: list):
+    """Replace every heavy stage function with a fast stand-in whose output is a pure function of its inputs
+    (files and settings), recording what ran. The runner's own cache keys and markers stay real."""
+    import json as _json
+    from pathlib import Path
+
+    import spartn.augment
+    import spartn.data
+    import spartn.eval.rollout
+    import spartn.experiments.report
+    import spartn.experiments.runner as runner
+    import spartn.nerf
+    import spartn.policy
+    import spartn.sim.collect
+
+    def collect(objects, episodes, seed, out, dart=False, workers=1, image_size=96, quiet=False):
+        calls.append(("collect", Path(out).name))
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        Path(out).write_text(_json.dumps([objects, episodes, seed, dart, image_size]))
+        return Path(out)
+
+    def fit_many(dataset, demos, out, config=None, **kw):
+        calls.append(("nerf", "fields"))
+        Path(out).mkdir(parents=True, exist_ok=True)
+        (Path(out) / "demo_0.field").write_text(_json.dumps([_sha(dataset), getattr(config, "steps", None)]))
+        return [Path(out) / "demo_0.field"]
+
+    def augment(dataset, out, params, synth_kwargs=None, **kw):
+        calls.append(("augment", params.synthesizer))
+        # Only the NeRF synthesizer reads the fields; each reads its own options.
+        used = {"nerf": ("renderer",), "homography": ("fill",)}.get(params.synthesizer, ())
+        fields = _sha(synth_kwargs["nerf_dir"]) if params.synthesizer == "nerf" else None
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        Path(out).write_text(_json.dumps([_sha(dataset), params.to_attrs(), fields,
+                                          [synth_kwargs[k] for k in used]]))
+        return {"samples": 1, "clipped_fraction": 0.0}
+
+    def train(cfg):
+        calls.append(("train", Path(cfg.out).parent.name))
+        Path(cfg.out).mkdir(parents=True, exist_ok=True)
+        ckpt = Path(cfg.out) / "checkpoint.pt"
+        ckpt.write_text(_json.dumps([_sha(cfg.data), _sha(cfg.aug) if cfg.aug else None, cfg.steps, cfg.batch,
+                                     cfg.lr, cfg.seed, cfg.image_aug, cfg.encoder, cfg.loss]))
+        return ckpt
+
+    def dagger_job(job):
+        job = dict(job)
+        unit, key = job.pop("_unit"), job.pop("_key")
+        calls.append(("train", "dagger"))
+        ckpt = Path(unit) / "checkpoint.pt"
+        ckpt.parent.mkdir(parents=True, exist_ok=True)
+        ckpt.write_text(_json.dumps([_sha(job["data"]), _sha(job["init_policy"]), job["steps"], job["rounds"]]))
+        runner.Cache.mark(unit, key, {"checkpoint": "checkpoint.pt", "rounds": job["rounds"]})
+        return str(ckpt)
+
+    def evaluate(policy, objects, trials, seed, out_dir, **kw):
+        calls.append(("eval", Path(out_dir).parent.parent.name))
+        return {"success_rate": 0.5, "trials": [{}] * trials}
+
+    def write_report(out, config, methods, seeds, timings, policy_dir):
+        calls.append(("report", "report"))
+        return {"methods": {}}
+
+    monkeypatch.setattr(spartn.sim.collect, "collect", collect)
+    monkeypatch.setattr(spartn.data, "validate", lambda p: {"demos": 1, "steps": 1, "success_rate": 1.0})
+    monkeypatch.setattr(spartn.nerf, "fit_many", fit_many)
+    monkeypatch.setattr(spartn.augment, "augment", augment)
+    monkeypatch.setattr(spartn.policy, "train", train)
+    monkeypatch.setattr(runner, "_dagger_job", dagger_job)
+    monkeypatch.setattr(spartn.policy.Policy, "load", classmethod(lambda cls, path, **kw: path))
+    monkeypatch.setattr(spartn.eval.rollout, "evaluate", evaluate)
+    monkeypatch.setattr(spartn.experiments.report, "write_report", write_report)
+
+
+def test_a_changed_setting_reruns_exactly_the_stages_downstream_of_it(tmp_path, monkeypatch):
+    """nerf → augment → train → eval → report: change one setting of each stage and exactly the units that
+    depend on it rerun (regression: a new nerf.steps re-fitted the fields and rebuilt the NeRF set but kept the
+    old SPARTN policies, and with them their evaluations)."""
+    calls: list = []
+    _fake_stages(monkeypatch, calls)
+    base = ["collect.dart_episodes=1", "methods.run=['bc','spartn','ha','dagger']", "eval.max_objects=0",
+            "experiment.workers=1", "nerf.steps=20"]
+    overrides = list(base)
+
+    def rerun(*changes) -> set:
+        for c in changes:
+            overrides[:] = [o for o in overrides if o.split("=")[0] != c.split("=")[0]] + [c]
+        calls.clear()
+        run_experiment("quick", tmp_path / "run", overrides=overrides, quiet=True)
+        assert calls.count(("report", "report")) == 1  # the report is rebuilt on every run
+        return {c for c in calls if c[0] != "report"}
+
+    everything = {("collect", "demos.hdf5"), ("collect", "dart.hdf5"), ("nerf", "fields"), ("augment", "nerf"),
+                  ("augment", "homography"), ("train", "bc"), ("train", "spartn"), ("train", "ha"),
+                  ("train", "dagger"), ("eval", "bc"), ("eval", "spartn"), ("eval", "ha"), ("eval", "dagger")}
+    assert rerun() == everything
+    assert rerun() == set()
+    assert rerun("eval.trials=2") == {("eval", "bc"), ("eval", "spartn"), ("eval", "ha"), ("eval", "dagger")}
+    assert rerun("train.steps=7") == {("train", "bc"), ("train", "spartn"), ("train", "ha"), ("train", "dagger"),
+                                      ("eval", "bc"), ("eval", "spartn"), ("eval", "ha"), ("eval", "dagger")}
+    assert rerun("augment.n_aug=3") == {("augment", "nerf"), ("augment", "homography"), ("train", "spartn"),
+                                        ("train", "ha"), ("eval", "spartn"), ("eval", "ha")}
+    assert rerun("augment.renderer='volume'") == {("augment", "nerf"), ("train", "spartn"), ("eval", "spartn")}
+    assert rerun("augment.ha_fill='edge'") == {("augment", "homography"), ("train", "ha"), ("eval", "ha")}
+    # The regression: the fields change, so the NeRF set, the SPARTN policies and their evaluations do.
+    assert rerun("nerf.steps=30") == {("nerf", "fields"), ("augment", "nerf"), ("train", "spartn"),
+                                      ("eval", "spartn")}
+    assert rerun("collect.episodes=3") == everything
+    assert rerun() == set()

@@ -56,3 +56,58 @@ def test_distortion_prefers_one_compact_surface():
     # Hand values: compact = 1/3 · 1² · 1; spread = 2·0.5·0.5·3 + 1/3·(0.25 + 0.25).
     assert torch.allclose(compact, torch.tensor([1 / 3]))
     assert torch.allclose(spread, torch.tensor([1.5 + 1 / 6]))
+
+
+def test_hand_example_with_unequal_intervals():
+    # δ = [0.5, 2]: σδ = [ln 2, ln 4] gives α = [1/2, 3/4], T = [1, 1/2], w = [1/2, 3/8].
+    t0, t1 = torch.tensor([[0.0, 0.5]]), torch.tensor([[0.5, 2.5]])
+    w, T, a = render_weight_from_density(t0, t1, torch.tensor([[2 * math.log(2.0), math.log(2.0)]]))
+    assert torch.allclose(a, torch.tensor([[0.5, 0.75]]))
+    assert torch.allclose(T, torch.tensor([[1.0, 0.5]]))
+    assert torch.allclose(w, torch.tensor([[0.5, 0.375]]))
+
+
+def test_constant_density_over_unequal_intervals_is_the_exponential_law():
+    """Constant σ over [0, L] cut into unequal pieces: opacity 1 − exp(−σL), and each piece's weight is the
+    exact integral exp(−σ t_start) − exp(−σ t_end), whatever the partition."""
+    sigma, edges = 0.7, torch.tensor([0.0, 0.1, 0.35, 0.75, 1.5], dtype=torch.float64)
+    w, T, _ = render_weight_from_density(edges[None, :-1], edges[None, 1:], torch.full((1, 4), sigma,
+                                                                                       dtype=torch.float64))
+    assert math.isclose(float(accumulate_along_rays(w)), 1.0 - math.exp(-0.7 * 1.5), rel_tol=1e-12)
+    exact = torch.exp(-sigma * edges[:-1]) - torch.exp(-sigma * edges[1:])
+    assert torch.allclose(w[0], exact, rtol=1e-12, atol=0)
+    assert torch.allclose(T[0], torch.exp(-sigma * edges[:-1]), rtol=1e-12, atol=0)
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.tuples(st.floats(0, 50), st.floats(0.001, 2.0)), min_size=1, max_size=20))
+def test_weights_are_the_telescoped_optical_depth(samples):
+    """Piecewise-constant σ with any interval lengths δ: w_i = exp(−Σ_{j<i} σ_j δ_j) − exp(−Σ_{j≤i} σ_j δ_j)
+    (computed here in float64 numpy, independently of the module), and Σ w = 1 − exp(−Σ σ δ) ≤ 1."""
+    import numpy as np
+
+    sig = np.array([s for s, _ in samples])
+    d = np.array([dd for _, dd in samples])
+    t_end = np.cumsum(d)
+    depth = np.concatenate([[0.0], np.cumsum(sig * d)])
+    exact = np.exp(-depth[:-1]) - np.exp(-depth[1:])
+    to = lambda x: torch.tensor(x, dtype=torch.float64)[None]  # noqa: E731
+    w, T, a = render_weight_from_density(to(t_end - d), to(t_end), to(sig))
+    np.testing.assert_allclose(w[0].numpy(), exact, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(T[0].numpy(), np.exp(-depth[:-1]), rtol=1e-9, atol=1e-300)
+    np.testing.assert_allclose(a[0].numpy(), 1.0 - np.exp(-sig * d), rtol=1e-9, atol=1e-12)
+    assert float(w.sum()) <= 1.0 + 1e-12
+
+
+def test_distortion_with_unequal_intervals_matches_the_double_sum():
+    w = torch.tensor([[0.5, 0.2, 0.3]], dtype=torch.float64)
+    delta = torch.tensor([[1.0, 0.25, 2.0]], dtype=torch.float64)
+    s_mid = torch.cumsum(delta, -1) - delta / 2
+    # Direct O(S²) form of mip-NeRF 360's Eq. 15.
+    wi, mi = w[0].tolist(), s_mid[0].tolist()
+    inter = sum(wi[i] * wi[j] * abs(mi[i] - mi[j]) for i in range(3) for j in range(3))
+    intra = sum(wi[i] ** 2 * delta[0, i].item() for i in range(3)) / 3
+    assert torch.allclose(distortion_loss(w, s_mid, delta), torch.tensor([inter + intra], dtype=torch.float64))
+    # And a hand value: w = [1/2, 1/2], m = [0.5, 2], δ = [1, 2] → 2·¼·1.5 + (¼·1 + ¼·2)/3 = 1.
+    two = distortion_loss(torch.tensor([[0.5, 0.5]]), torch.tensor([[0.5, 2.0]]), torch.tensor([[1.0, 2.0]]))
+    assert torch.allclose(two, torch.tensor([1.0]))

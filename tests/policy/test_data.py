@@ -27,7 +27,10 @@ def test_mixing_ratio_is_one_half(tmp_path, demos_file):
     sampler = MixedSampler(data.original, data.augmented, batch=64, seed=0)
     fractions = [float(sampler.sample_indices()[0].float().mean()) for _ in range(1000)]
     # The augmented set is 4x larger, yet each sample comes from it with probability 1/2 (paper §3.4).
-    assert abs(np.mean(fractions) - 0.5) < 0.05
+    # 64,000 Bernoulli(1/2) draws: standard error 0.5 / sqrt(64000) ≈ 0.002; allow 4 of them.
+    assert abs(np.mean(fractions) - 0.5) < 4 * 0.5 / np.sqrt(64_000)
+    # Per sample, not per batch: a batch's share has the binomial spread, sqrt(0.25 / 64) = 0.0625.
+    assert 0.055 < np.std(fractions) < 0.07
 
 
 def test_mixed_batches_hold_the_right_samples(tmp_path, demos_file):

@@ -56,13 +56,61 @@ def test_same_seed_same_weights(tmp_path, demos_file):
 
 
 def test_resume_continues_exactly(tmp_path, demos_file):
+    """With image augmentation on, so the torch RNG (crop offsets, jitter) must be restored as well as the
+    sampler's generator, the model and the optimizer."""
     aug = write_synthetic(tmp_path / "aug.hdf5", n_demos=4, steps=6, seed=3)
-    full = _weights(train(_config(demos_file, tmp_path / "full", aug=aug, steps=20)))
-    train(_config(demos_file, tmp_path / "part", aug=aug, steps=10))
-    resumed = train(_config(demos_file, tmp_path / "part", aug=aug, steps=20, resume=True))
+    full = _weights(train(_config(demos_file, tmp_path / "full", aug=aug, steps=20, image_aug=True)))
+    train(_config(demos_file, tmp_path / "part", aug=aug, steps=10, image_aug=True))
+    resumed = train(_config(demos_file, tmp_path / "part", aug=aug, steps=20, resume=True, image_aug=True))
     part = _weights(resumed)
     assert torch.load(resumed, weights_only=False)["step"] == 20
     assert all(torch.equal(full[k], part[k]) for k in full)
+
+
+def test_resume_after_a_kill_between_checkpoints(tmp_path, demos_file, monkeypatch):
+    """Killed at step 13 of 20 (checkpoints every 5): --resume restarts from step 10 and ends with the weights of
+    an uninterrupted run."""
+    import spartn.policy.trainer as trainer
+
+    aug = write_synthetic(tmp_path / "aug.hdf5", n_demos=4, steps=6, seed=3)
+    kw = {"aug": aug, "steps": 20, "image_aug": True, "ckpt_every": 5}
+    full = _weights(train(_config(demos_file, tmp_path / "full", **kw)))
+    real, steps_begun = trainer._set_encoder_frozen, []
+
+    def killed_at_13(model, frozen):  # called once at the start of every step
+        steps_begun.append(1)
+        if len(steps_begun) == 14:
+            raise KeyboardInterrupt("killed")
+        real(model, frozen)
+
+    monkeypatch.setattr(trainer, "_set_encoder_frozen", killed_at_13)
+    with pytest.raises(KeyboardInterrupt):
+        train(_config(demos_file, tmp_path / "part", **kw))
+    monkeypatch.setattr(trainer, "_set_encoder_frozen", real)
+    assert torch.load(tmp_path / "part" / "checkpoint.pt", weights_only=False)["step"] == 10
+    part = _weights(train(_config(demos_file, tmp_path / "part", resume=True, **kw)))
+    assert all(torch.equal(full[k], part[k]) for k in full)
+
+
+def test_logged_aug_fraction_is_what_the_sampler_drew(tmp_path, demos_file):
+    """train_log's aug_fraction is the share of D̃ rows in the batches of each logging interval: ~1/2 with --aug
+    (paper §3.4), exactly 0 without. A trainer that dropped --aug would log 0."""
+    from spartn.policy.data import MixedSampler
+
+    aug = write_synthetic(tmp_path / "aug.hdf5", n_demos=4, steps=30, seed=5)
+    train(_config(demos_file, tmp_path / "mixed", aug=aug, steps=40, batch=32, log_every=5))
+    log = [json.loads(line) for line in (tmp_path / "mixed" / "train_log.jsonl").read_text().splitlines()]
+    # Replay the trainer's sampler (same sets, batch and seed): the logged shares are its draws, interval by interval.
+    data = load_training_data(demos_file, aug)
+    replay = MixedSampler(data.original, data.augmented, batch=32, seed=0)
+    drawn = [float(replay.sample_indices()[0].float().mean()) for _ in range(40)]
+    np.testing.assert_allclose([r["aug_fraction"] for r in log], np.mean(np.reshape(drawn, (8, 5)), axis=1),
+                               atol=1e-12)
+    # 1,280 draws with p = 1/2: standard error 0.014; allow 4.
+    assert abs(np.mean([r["aug_fraction"] for r in log]) - 0.5) < 4 * 0.5 / np.sqrt(40 * 32)
+    train(_config(demos_file, tmp_path / "plain", steps=10, log_every=5))
+    plain = [json.loads(line) for line in (tmp_path / "plain" / "train_log.jsonl").read_text().splitlines()]
+    assert [r["aug_fraction"] for r in plain] == [0.0, 0.0]
 
 
 def test_resume_refuses_a_different_run(tmp_path, demos_file):

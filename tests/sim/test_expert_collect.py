@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from spartn.data import load_demos, validate
-from spartn.geometry import decode_action, invert, pose_to_vector
-from spartn.sim.collect import DART_ROT, DART_STEPS, DART_TRANS, collect, episode_seeds
+from spartn.geometry import decode_action, invert, pose_to_vector, sample_noise
+from spartn.sim.collect import collect, episode_seeds
 from spartn.sim.expert import Expert, step_towards
 from spartn.sim.objects import resolve_objects
 from spartn.sim.scene import IK_TOLERANCE_POS, IK_TOLERANCE_ROT, GraspScene, SceneConfig, pose_error
@@ -81,26 +81,34 @@ def test_collect_round_trip_validates(tmp_path):
     assert diff[~meta.gripper_mask].mean() <= 1.0
 
 
-def test_dart_noise_within_bounds_and_labels_are_expert_actions(tmp_path):
+def test_dart_noise_is_applied_on_the_noisy_steps_and_labels_are_expert_actions(tmp_path):
+    """DESIGN §5: at steps 5–13, with probability 0.5, the executed motion is the label composed with
+    ε (t ~ U(±0.04 m), Euler angles ~ U(±0.2 rad)); elsewhere it is the label. The noise stream is re-drawn here
+    from the episode's DART seed (a coin, then ε, every step), so the test knows which ε each step got."""
     path = collect("random_010,random_321", episodes=2, seed=5, out=tmp_path / "dart.hdf5", dart=True, quiet=True)
     demos, meta = load_demos(path)
+    tol_t, tol_r = 2 * IK_TOLERANCE_POS + 1e-4, 2 * IK_TOLERANCE_ROT + 1e-3
     noisy_total = 0
-    for d in demos:
-        noisy = set(d.attrs["dart_steps"])
-        noisy_total += len(noisy)
-        assert all(DART_STEPS[0] <= k <= DART_STEPS[1] for k in noisy)
+    for i, d in enumerate(demos):
+        rng = np.random.default_rng(episode_seeds(5, i)[1])
+        draws = []
+        for _ in range(len(d)):
+            coin = rng.random()
+            draws.append((coin, pose_to_vector(sample_noise(rng, 1, 0.2, 0.04)[0])))
+        expected = [k for k, (coin, _) in enumerate(draws) if 5 <= k <= 13 and coin < 0.5 and d.actions[k, 6] <= 0]
+        assert d.attrs["dart_steps"] == expected
+        noisy_total += len(expected)
         for k in range(len(d) - 1):
             if d.actions[k, 6] > 0:
                 continue
             T_ee_eedes, _ = decode_action(d.actions[k], meta.action_scale)
             # executed motion = label ∘ ε ⇒ ε = label⁻¹ · T_ee_k⁻¹ · T_ee_k+1 (up to IK tolerance and float32)
-            eps = invert(T_ee_eedes) @ invert(d.T_world_ee[k]) @ d.T_world_ee[k + 1]
-            v = pose_to_vector(eps)
-            tol_t, tol_r = 2 * IK_TOLERANCE_POS + 1e-4, 2 * IK_TOLERANCE_ROT + 1e-3
-            if k in noisy:
-                assert np.all(np.abs(v[:3]) <= DART_TRANS + tol_t) and np.all(np.abs(v[3:]) <= DART_ROT + tol_r)
-            else:
-                assert np.all(np.abs(v[:3]) <= tol_t) and np.all(np.abs(v[3:]) <= tol_r)
+            v = pose_to_vector(invert(T_ee_eedes) @ invert(d.T_world_ee[k]) @ d.T_world_ee[k + 1])
+            want = draws[k][1] if k in expected else np.zeros(6)
+            assert np.all(np.abs(v[:3] - want[:3]) <= tol_t), (i, k, v, want)
+            assert np.all(np.abs(v[3:] - want[3:]) <= tol_r), (i, k, v, want)
+            if k in expected:
+                assert np.all(np.abs(want[:3]) <= 0.04) and np.all(np.abs(want[3:]) <= 0.2)
     assert noisy_total >= 3  # p = 0.5 over a 9-step window, two episodes
     # labels are the expert's action at the visited state: replay the state and ask the expert again
     d = demos[0]
