@@ -143,7 +143,7 @@ def test_beta_robust_to_calibration_noise(seed, beta):
 
 def test_solve_rejects_degenerate_input():
     T = np.broadcast_to(np.eye(4), (3, 4, 4)).copy()
-    with pytest.raises(ValueError, match="unobservable"):
+    with pytest.raises(ValueError, match=r"^camera centres do not move: beta is unobservable$"):  # one line
         g.solve_scale_and_frame(T, T)
     with pytest.raises(ValueError, match="matching"):
         g.solve_scale_and_frame(T[:1], T[:1])
@@ -213,6 +213,7 @@ def test_clip_action_clips_to_unit_box_and_flags_rows():
     np.testing.assert_array_equal(was, [False, True])
     one, flag = g.clip_action([0.0, 0.0, 0.0, 0.0, 0.0, 2.0, 1.0])
     assert one.shape == (7,) and flag.shape == () and bool(flag)
+    assert g.clip_action(a.astype(np.float32))[0].dtype == np.float64  # labels are float64 until the writer
 
 
 def test_decode_uses_the_given_action_scale():

@@ -24,6 +24,7 @@ import torch
 
 from spartn.data import Demo
 from spartn.policy.data import MixedSampler, SampleSet, TrainingData, load_extra_demos, load_training_data
+from spartn.policy.inference import CheckpointError
 from spartn.policy.losses import POSE_LOSSES, bc_loss
 from spartn.policy.model import ENCODERS, BCPolicy, PolicyConfig
 from spartn.progress import progress_bar
@@ -224,7 +225,6 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
     """
     cfg = config
     out = Path(cfg.out)
-    out.mkdir(parents=True, exist_ok=True)
     ckpt_path = out / CHECKPOINT_NAME
     device = torch.device(cfg.device or "cpu")
     if data is None:
@@ -235,6 +235,7 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
             elif source is not None:
                 extras += list(source)
         data = load_training_data(cfg.data, cfg.aug, extras or None)
+    out.mkdir(parents=True, exist_ok=True)  # only once the inputs have loaded: bad input leaves no run folder
 
     with _torch_settings(cfg.threads):
         torch.manual_seed(cfg.seed)
@@ -245,7 +246,13 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
         augment = ImageAugment(data.image_size) if cfg.image_aug else None
         step, log = 0, []
         if cfg.resume and ckpt_path.exists():
-            ckpt = torch.load(ckpt_path, map_location=device, weights_only=False)
+            try:
+                ckpt = torch.load(ckpt_path, map_location=device, weights_only=False)
+            except Exception as err:  # pickle, zip, EOF or runtime errors: whatever torch raises for a bad file
+                raise CheckpointError(f"{ckpt_path}: --resume: not a readable checkpoint ({type(err).__name__})") \
+                    from err
+            if not isinstance(ckpt, dict) or not {"model", "optimizer", "sampler", "torch_rng", "step"} <= set(ckpt):
+                raise CheckpointError(f"{ckpt_path}: --resume: not a spartn training checkpoint")
             _check_resumable(ckpt, cfg)
             model.load_state_dict(ckpt["model"])
             optimizer.load_state_dict(ckpt["optimizer"])

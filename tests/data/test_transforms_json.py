@@ -28,7 +28,17 @@ def test_export_then_read(tmp_path, small_dataset):
 
 
 def test_cv_gl_flip_is_involution():
+    """DESIGN §1: c2w_gl = c2w_cv @ diag(1, -1, -1, 1): OpenCV's +y down / +z forward are OpenGL's -y / -z."""
+    np.testing.assert_array_equal(CV_TO_GL, np.diag([1.0, -1.0, -1.0, 1.0]))
     np.testing.assert_array_equal(CV_TO_GL @ CV_TO_GL, np.eye(4))
+    # A point 2 m in front of the camera, 0.5 m right of and 0.25 m below its axis (OpenCV camera frame) is at
+    # (0.5, -0.25, -2) in the OpenGL camera frame (y up, looking down -z).
+    p_cv = np.array([0.5, 0.25, 2.0, 1.0])
+    np.testing.assert_array_equal(CV_TO_GL @ p_cv, [0.5, -0.25, -2.0, 1.0])
+    # A camera at (1, 2, 3) with OpenCV axes = world axes: its OpenGL pose keeps the centre, flips y and z.
+    c2w_cv = np.eye(4)
+    c2w_cv[:3, 3] = [1.0, 2.0, 3.0]
+    np.testing.assert_array_equal(c2w_cv @ CV_TO_GL, [[1, 0, 0, 1], [0, -1, 0, 2], [0, 0, -1, 3], [0, 0, 0, 1]])
 
 
 def test_bad_transforms_name_the_field(tmp_path):

@@ -56,3 +56,31 @@ def test_an_occluder_in_the_source_view_hides_what_is_behind_it():
     both = observed_pixels(tgt[None], plane_depth(tgt)[None], np.stack([src, tgt]),
                            np.stack([d_src, plane_depth(tgt)]), K)
     assert both.all()
+
+
+def test_low_psnr_flag_follows_an_independently_computed_psnr(tmp_path):
+    """audit_fields flags a field whose held-out PSNR (no oracle here) is below the floor. The PSNR is recomputed
+    here from the field's own renders of its held-out frames, 10·log10(1 / MSE) over the pixels outside the
+    gripper mask, and the floor is put just above and just below it."""
+    from spartn.data import load_demos
+    from spartn.nerf import Field, fit_many, render
+    from spartn.nerf.audit import audit_fields
+    from tests.nerf.conftest import tiny_config
+    from tests.test_distributed import _synthetic_dataset
+
+    data = _synthetic_dataset(tmp_path / "demos.hdf5", n_demos=1, n_views=8)
+    fit_many(data, [0], tmp_path / "nerfs", tiny_config(steps=10, holdout_every=3), quiet=True)
+    (demo,), meta = load_demos(data)
+    field = Field.load(tmp_path / "nerfs" / "demo_0.field")
+    held = field.info["heldout_steps"]
+    assert held
+    rgb, _ = render(field, demo.T_world_cam(meta.camera)[held], meta.camera.K, meta.camera.height,
+                    meta.camera.width)
+    keep = ~meta.gripper_mask
+    diff = rgb.astype(np.float64) / 255 - demo.images[held].astype(np.float64) / 255
+    own = 10 * np.log10(1 / np.mean(diff[:, keep] ** 2))
+    for floor, flagged in ((own + 0.5, True), (own - 0.5, False)):
+        report = audit_fields(data, tmp_path / "nerfs", psnr_floor=floor, write=False)
+        row = report["fields"][0]
+        assert abs(row["psnr_heldout"] - own) < 1e-6
+        assert row["flagged"] is flagged and report["flagged"] == (["demo_0"] if flagged else [])

@@ -38,3 +38,37 @@ def test_ssim_identical_is_one_and_falls_with_noise():
 def test_shape_mismatch_raises():
     with pytest.raises(ValueError, match="shapes"):
         psnr(np.zeros((4, 4, 3)), np.zeros((4, 5, 3)))
+
+
+def _ssim_reference(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Wang et al. 2004's SSIM map, written out with scipy: 11-tap Gaussian window (σ = 1.5, radius 5) applied
+    separably with mirrored borders, C1 = (0.01·L)², C2 = (0.03·L)², L = 1; averaged over channels."""
+    from scipy.ndimage import gaussian_filter
+
+    def blur(x):  # (H, W, 3): filter the two image axes only
+        return gaussian_filter(x, sigma=(1.5, 1.5, 0), truncate=5 / 1.5, mode="mirror")
+
+    x, y = a.astype(np.float64) / 255, b.astype(np.float64) / 255
+    mx, my = blur(x), blur(y)
+    vx, vy, cxy = blur(x * x) - mx**2, blur(y * y) - my**2, blur(x * y) - mx * my
+    c1, c2 = 0.01**2, 0.03**2
+    return (((2 * mx * my + c1) * (2 * cxy + c2)) / ((mx**2 + my**2 + c1) * (vx + vy + c2))).mean(-1)
+
+
+def test_ssim_matches_an_independent_computation():
+    rng = np.random.default_rng(2)
+    a = rng.integers(0, 256, (2, 20, 28, 3), dtype=np.uint8)
+    b = np.clip(a * 0.7 + rng.normal(30, 25, a.shape), 0, 255).astype(np.uint8)
+    ref = np.stack([_ssim_reference(x, y) for x, y in zip(a, b, strict=True)])
+    assert ssim(a, b) == pytest.approx(ref.mean(), abs=1e-10)
+    mask = np.zeros((20, 28), bool)
+    mask[-6:, 8:20] = True  # excluded: the mean runs over the other pixels of every image
+    assert ssim(a, b, mask) == pytest.approx(ref[:, ~mask].mean(), abs=1e-10)
+
+
+def test_ssim_of_two_flat_images_is_the_luminance_term():
+    """Constant images have zero variance and covariance: SSIM = (2μxμy + C1) / (μx² + μy² + C1)."""
+    a = np.full((16, 16, 3), 0.2)
+    b = np.full((16, 16, 3), 0.6)
+    expected = (2 * 0.2 * 0.6 + 0.01**2) / (0.2**2 + 0.6**2 + 0.01**2)
+    assert ssim(a, b) == pytest.approx(expected, abs=1e-12)
