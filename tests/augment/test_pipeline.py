@@ -232,3 +232,80 @@ def test_homography_fill_black_or_edge():
     np.testing.assert_array_equal(black[inside], edge[inside])
     with pytest.raises(ValueError, match="fill"):
         homography_warp(img, K, R, fill="mirror")
+
+
+def test_window_bounds_are_inclusive_and_the_window_is_used(small_dataset):
+    path, _, _ = small_dataset
+    demo = load_demos(path, ["demo_1"])[0][0]  # static window 0..4
+    np.testing.assert_array_equal(augmentation_steps(demo, (1, 3)), [1, 2, 3])
+    _, _, out, stats, _ = _augment(small_dataset, ConstantSynth(), n_aug=2, steps=(1, 3))
+    np.testing.assert_array_equal(out.extras["source_step"], [1, 1, 2, 2, 3, 3])
+    assert stats["samples"] == 6
+
+
+def test_augmented_demo_carries_the_source_records(small_dataset):
+    """Per sample: the source step's gripper opening, zero reward, not done; per demo: its object, success flag
+    and scene record (nothing else of the source's attrs)."""
+    path, _, meta = small_dataset
+    demo = load_demos(path, ["demo_1"])[0][0]
+    demo.attrs = {**demo.attrs, "dart_steps": [3]}  # a source attr that does not describe augmented samples
+    synth = ConstantSynth()
+    out, _ = augment_demo(demo, meta.camera, meta.gripper_mask, synth, synth.fit(demo, meta.camera, None),
+                          AugmentParams(synthesizer="constant", n_aug=3, steps=None), meta.action_scale)
+    k = out.extras["source_step"]
+    assert out.images.dtype == np.uint8 and out.extras["source_step"].dtype == np.int64
+    np.testing.assert_array_equal(out.gripper_qpos, demo.gripper_qpos[k])
+    np.testing.assert_array_equal(out.rewards, np.zeros(len(k)))
+    assert out.dones.dtype == bool and out.dones.shape == (len(k),) and not out.dones.any()
+    assert out.object == demo.object and out.success == demo.success
+    assert out.attrs == {"scene": demo.attrs["scene"]}
+
+
+def test_a_window_past_the_demo_gives_an_empty_but_well_formed_demo(small_dataset):
+    demo, meta, out, stats, _ = _augment(small_dataset, ConstantSynth(), steps=(50, 60))
+    h, w = meta.camera.height, meta.camera.width
+    assert stats == {"samples": 0, "clipped": 0} and len(out) == 0
+    assert out.images.shape == (0, h, w, 3) and out.images.dtype == np.uint8
+    assert out.T_world_ee.shape == (0, 4, 4) and out.actions.shape == (0, 7)
+    assert out.extras["source_step"].shape == (0,) and out.extras["source_step"].dtype == np.int64
+    assert out.extras["perturbation"].shape == (0, 6)
+    assert out.gripper_qpos is None and out.object == demo.object
+
+
+def test_clipped_labels_are_counted(small_dataset):
+    """stats["clipped"] = samples whose exact corrective label (ε⁻¹ a, recomputed here) leaves [-1, 1]."""
+    from spartn.geometry import corrective_action, encode_action
+
+    demo, meta, out, stats, _ = _augment(small_dataset, ConstantSynth(), alpha=0.5, beta=0.05, n_aug=20)
+    k = out.extras["source_step"]
+    T_orig, g = decode_action(demo.actions[k], meta.action_scale)
+    raw = encode_action(corrective_action(pose_from_vector(out.extras["perturbation"]), T_orig), g,
+                        meta.action_scale)
+    expected = int(np.any(np.abs(raw) > 1.0, axis=1).sum())
+    assert 0 < expected < len(k) and stats["clipped"] == expected
+    np.testing.assert_allclose(out.actions, np.clip(raw, -1, 1), atol=1e-12)
+
+
+def test_labels_use_the_files_action_scale(small_dataset):
+    """A set normalised by another action_scale: decoding and encoding both use it, not the default."""
+    path, _, meta = small_dataset
+    demo = load_demos(path, ["demo_1"])[0][0]
+    scale = np.array([0.1, 0.1, 0.1, 0.8, 0.8, 0.8, 1.0])
+    synth = ConstantSynth()
+    params = AugmentParams(synthesizer="constant", n_aug=6, steps=None, alpha=0.1, beta=0.002)
+    out, _ = augment_demo(demo, meta.camera, meta.gripper_mask, synth, synth.fit(demo, meta.camera, None), params,
+                          scale)
+    k = out.extras["source_step"]
+    T_label, _ = decode_action(out.actions, scale)
+    T_orig, _ = decode_action(demo.actions[k], scale)
+    np.testing.assert_allclose(out.T_world_ee @ T_label, demo.T_world_ee[k] @ T_orig, atol=1e-9)
+
+
+def test_params_attrs():
+    """What an augmented file's /data attrs record (DESIGN §3): the window as [first, last] or "static", the
+    pivot as a name or an [x, y, z] list."""
+    a = AugmentParams(synthesizer="nerf", n_aug=4, alpha=0.1, beta=0.002, steps=(5, 13), seed=3).to_attrs()
+    assert a == {"synthesizer": "nerf", "n_aug": 4, "alpha": 0.1, "beta": 0.002, "steps": [5, 13], "seed": 3,
+                 "pivot": "ee"}
+    b = AugmentParams(steps=None, pivot="hand").to_attrs()
+    assert b["steps"] == "static" and b["pivot"] == [0.0, 0.0, -0.105] and isinstance(b["pivot"], list)
