@@ -111,3 +111,15 @@ def test_distortion_with_unequal_intervals_matches_the_double_sum():
     # And a hand value: w = [1/2, 1/2], m = [0.5, 2], δ = [1, 2] → 2·¼·1.5 + (¼·1 + ¼·2)/3 = 1.
     two = distortion_loss(torch.tensor([[0.5, 0.5]]), torch.tensor([[0.5, 2.0]]), torch.tensor([[1.0, 2.0]]))
     assert torch.allclose(two, torch.tensor([1.0]))
+
+
+def test_every_ray_is_its_own_sum():
+    """(n_rays, n_samples) in, one value per ray out: opacity (n_rays, 1), distortion (n_rays,)."""
+    w = torch.tensor([[0.5, 0.25, 0.0], [0.0, 0.0, 1.0]])
+    opacity = accumulate_along_rays(w)
+    assert opacity.shape == (2, 1) and torch.allclose(opacity, torch.tensor([[0.75], [1.0]]))
+    s_mid = torch.tensor([[0.5, 1.5, 2.5], [0.5, 1.5, 2.5]])
+    delta = torch.ones(2, 3)
+    # Ray 0: 2·(0.5·0.25·1) + (0.25 + 0.0625)/3; ray 1: one sample, 1/3.
+    expected = torch.tensor([0.25 + 0.3125 / 3, 1 / 3])
+    assert torch.allclose(distortion_loss(w, s_mid, delta), expected)
