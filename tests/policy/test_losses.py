@@ -86,3 +86,45 @@ def test_bc_loss_kinds():
         assert parts["pose"] > 0
     with pytest.raises(ValueError, match="unknown loss"):
         bc_loss(torch.zeros(1, 6), torch.zeros(1), actions, scale, "l2")
+
+
+def test_transform_points_is_rotate_then_translate():
+    from spartn.policy.losses import transform_points
+
+    pose = np.array([[0.01, -0.02, 0.03, 0.3, -0.2, 0.1], [0.0, 0.05, 0.0, 0.0, 0.0, 1.0]])
+    pts = np.array([[0.0, 0.0, 0.1], [0.04, 0.0, 0.0], [0.0, -0.02, 0.05]])
+    got = transform_points(torch.tensor(pose), torch.tensor(pts)).numpy()
+    want = np.stack([Rotation.from_euler("xyz", p[3:]).apply(pts) + p[:3] for p in pose])
+    np.testing.assert_allclose(got, want, atol=1e-12)
+
+
+def test_bc_loss_total_is_mse_plus_one_times_bce_by_default():
+    """Defaults (App. D.1): MSE on the normalised pose + 1.0 · BCE(logit, g > 0), each also reported."""
+    pred = torch.tensor([[0.1, 0.2, -0.3, 0.0, 0.4, 0.1], [0.0, -0.1, 0.2, 0.3, 0.0, -0.2]])
+    actions = torch.tensor([[0.0, 0.2, -0.1, 0.1, 0.4, 0.0, 1.0], [0.2, -0.1, 0.0, 0.3, -0.1, -0.2, -1.0]])
+    logit = torch.tensor([0.5, 1.5])
+    mse = float(np.mean((pred.numpy() - actions[:, :6].numpy()) ** 2))
+    y, z = np.array([1.0, 0.0]), logit.numpy().astype(np.float64)
+    bce = float(np.mean(-(y * np.log(1 / (1 + np.exp(-z))) + (1 - y) * np.log(1 - 1 / (1 + np.exp(-z))))))
+    loss, parts = bc_loss(pred, logit, actions, torch.ones(7))
+    assert set(parts) == {"pose", "gripper"}
+    assert parts["pose"] == pytest.approx(mse, rel=1e-6) and parts["gripper"] == pytest.approx(bce, rel=1e-6)
+    assert float(loss) == pytest.approx(mse + bce, rel=1e-6)
+    with pytest.raises(ValueError, match=r"unknown loss 'l1' \(choose from mse, point-matching\)$"):
+        bc_loss(pred, logit, actions, torch.ones(7), "l1")
+
+
+def test_euler_to_matrix_takes_any_batch_shape():
+    """(..., 3) → (..., 3, 3): one angle triple, and a (2, 2) batch of them."""
+    e = np.array([[[0.1, -0.4, 0.7], [0.0, 0.2, 0.0]], [[1.0, 0.5, -0.3], [0.3, 0.3, 0.3]]])
+    got = euler_xyz_to_matrix(torch.tensor(e)).numpy()
+    assert got.shape == (2, 2, 3, 3)
+    np.testing.assert_allclose(got, Rotation.from_euler("xyz", e.reshape(-1, 3)).as_matrix().reshape(2, 2, 3, 3),
+                               atol=1e-12)
+    np.testing.assert_allclose(euler_xyz_to_matrix(torch.tensor(e[0, 0])).numpy(),
+                               Rotation.from_euler("xyz", e[0, 0]).as_matrix(), atol=1e-12)
+
+
+def test_gripper_zero_command_is_open():
+    """The fingers close only for g > 0 (DESIGN §5): g = 0 is an open target."""
+    assert float(gripper_loss(torch.tensor([-10.0]), torch.tensor([0.0]))) < 1e-3
