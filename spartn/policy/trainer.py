@@ -24,6 +24,7 @@ import torch
 
 from spartn.data import Demo
 from spartn.policy.data import MixedSampler, SampleSet, TrainingData, load_extra_demos, load_training_data
+from spartn.policy.inference import CheckpointError
 from spartn.policy.losses import POSE_LOSSES, bc_loss
 from spartn.policy.model import ENCODERS, BCPolicy, PolicyConfig
 from spartn.progress import progress_bar
@@ -267,7 +268,13 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
         augment = ImageAugment(data.image_size) if cfg.image_aug else None
         step, log = 0, []
         if cfg.resume and ckpt_path.exists():
-            ckpt = torch.load(ckpt_path, map_location=device, weights_only=False)
+            try:
+                ckpt = torch.load(ckpt_path, map_location=device, weights_only=False)
+            except Exception as err:  # pickle, zip, EOF or runtime errors: whatever torch raises for a bad file
+                raise CheckpointError(f"{ckpt_path}: --resume: not a readable checkpoint ({type(err).__name__})") \
+                    from err
+            if not isinstance(ckpt, dict) or not {"model", "optimizer", "sampler", "torch_rng", "step"} <= set(ckpt):
+                raise CheckpointError(f"{ckpt_path}: --resume: not a spartn training checkpoint")
             _check_resumable(ckpt, cfg, data)
             model.load_state_dict(ckpt.get("raw_model", ckpt["model"]))
             optimizer.load_state_dict(ckpt["optimizer"])
