@@ -71,16 +71,24 @@ def validate(file: Annotated[Path, typer.Argument(help="A DESIGN §3 dataset (or
 def info(
     file: Annotated[Path, typer.Argument(help="A DESIGN §3 dataset.")],
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")] = False,
+    actions: Annotated[bool, typer.Option("--actions", help=(
+        "Also the per-step rotation (deg) and translation (mm) of the actions, median/p90/max over "
+        "open-gripper steps; on an augmented file the labels' and the perturbations'."))] = False,
 ):
-    """Summarise a dataset: demos, steps, image size, success rate, objects."""
+    """Summarise a dataset: demos, steps, image size, success rate, objects (and, with --actions, its actions)."""
     from rich.console import Console
     from rich.table import Table
 
     from spartn.data import validate as validate_file
 
     s = validate_file(file)
+    stats = None
+    if actions:
+        from spartn.data.stats import action_stats
+
+        stats = action_stats(file)
     if as_json:
-        typer.echo(json.dumps({k: v for k, v in s.items()}, default=str))
+        typer.echo(json.dumps({**s, **({"action_stats": stats} if stats else {})}, default=str))
         return
     table = Table(title=str(file), show_header=False)
     rate = "unknown" if s["success_rate"] is None else f"{100 * s['success_rate']:.1f}%"
@@ -98,6 +106,11 @@ def info(
     for k, v in rows:
         table.add_row(k, v)
     Console().print(table)
+    if stats:
+        from spartn.data.stats import action_stats_heading, action_stats_table
+
+        typer.echo(action_stats_heading(stats))
+        Console().print(action_stats_table(stats))
 
 
 @app.command("export-transforms")
@@ -139,14 +152,19 @@ def collect(
     depth: Annotated[bool, typer.Option("--depth/--no-depth", help="Also store depth images.")] = False,
     image_size: Annotated[int, typer.Option(min=16, max=512, help="Square image side in pixels.")] = 96,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+    expert: Annotated[str, typer.Option(
+        help="deadline (GA-DDPG's 20-step planner) | capped (the earlier per-step-capped expert).")] = "deadline",
 ):
     """Collect scripted-expert grasping demonstrations in the bundled PyBullet benchmark."""
     from spartn.data import validate as validate_file
     from spartn.sim.collect import collect as run_collect
+    from spartn.sim.expert import EXPERTS
 
+    if expert not in EXPERTS:
+        raise SpartnInputError(f"--expert {expert!r}: choose one of {', '.join(EXPERTS)}")
     objs = _objects_or_fail(objects)
     path = run_collect(objs, episodes, seed, out, dart=dart, workers=workers,
-                       image_size=image_size, depth=depth, quiet=quiet)
+                       image_size=image_size, depth=depth, quiet=quiet, expert=expert)
     s = validate_file(path)
     rate = "unknown" if s["success_rate"] is None else f"{100 * s['success_rate']:.1f}%"
     typer.echo(f"wrote {path}: {s['demos']} demos, {s['steps']} steps, expert success {rate}")
@@ -256,6 +274,8 @@ def fit_nerf(
     holdout: Annotated[int, typer.Option(help="Hold out every k-th static-window frame for audit-nerf (0: none).")] = 0,
     threads: Annotated[int | None, typer.Option(help="torch threads per fit (default cpu_count/workers).")] = None,
     seed: Annotated[int, typer.Option(help="Training seed.")] = 0,
+    refit: Annotated[bool, typer.Option("--refit", help="Refit and save over fields in --out that were fitted on "
+                                        "other inputs (default: refuse them).")] = False,
     quiet: Annotated[bool, typer.Option(help="No progress bars.")] = False,
 ):
     """Fit one radiance field per demo (Alg. 1 line 4), cached per demo; or one field from a transforms.json."""
@@ -275,12 +295,18 @@ def fit_nerf(
         return
     if dataset is None:
         raise SpartnInputError("give a dataset file or --transforms")
+    from spartn.data import StaleArtefactError
     from spartn.nerf import fit_many
 
     step_list = parse_range(steps)
-    paths = fit_many(dataset, parse_range(demos), out, config, workers=workers, ray_address=ray, quiet=quiet,
-                     device=device, steps=step_list, threads=threads)
-    typer.echo(f"wrote {len(paths)} fields to {out}")
+    try:
+        paths = fit_many(dataset, parse_range(demos), out, config, workers=workers, ray_address=ray, quiet=quiet,
+                         device=device, steps=step_list, threads=threads, refit=refit)
+    except StaleArtefactError as err:
+        raise SpartnInputError(f"{err}; use --refit or another --out") from None
+    done = list(paths.actions.values())
+    typer.echo(f"{len(paths)} fields in {out}: {done.count('fitted')} fitted, {done.count('refitted')} refitted "
+               f"(other settings or --refit), {done.count('reused')} reused")
 
 
 @app.command("render-nerf")
@@ -378,11 +404,18 @@ def augment(
     out: Annotated[Path, typer.Option(help="Augmented HDF5 to write.")] = Path("aug.hdf5"),
     synth: Annotated[str, typer.Option(help="Synthesizer: nerf | homography | oracle.")] = "nerf",
     n_aug: Annotated[int, typer.Option(help="Augmented samples per step (N_aug).")] = 100,
-    alpha: Annotated[float, typer.Option(help="Rotation bound α, radians (sim 0.2, real 0.05).")] = 0.2,
-    beta: Annotated[float, typer.Option(help="Translation bound β, metres (sim 0.003, real 0.0004).")] = 0.003,
+    alpha: Annotated[str, typer.Option(
+        help="Rotation bound α, radians (sim 0.2, real 0.05), or auto: --noise-multiple × the demos' p90 "
+             "rotation per step.")] = "0.2",
+    beta: Annotated[str, typer.Option(
+        help="Translation bound β, metres (sim 0.003, real 0.0004), or auto (as --alpha auto).")] = "0.003",
+    noise_multiple: Annotated[float, typer.Option(help="c of --alpha/--beta auto (c × p90 per step).")] = 1.0,
     steps: Annotated[str, typer.Option(help="Inclusive window A-B, or 'static' (before the gripper closes).")] = "5-13",
     demos: Annotated[str | None, typer.Option(help="Demo indices, e.g. 0-9 (default all).")] = None,
-    nerfs: Annotated[Path | None, typer.Option(help="Fitted fields (fit-nerf --out); fit if missing.")] = None,
+    nerfs: Annotated[Path | None, typer.Option(
+        help="Field folder, read and written: these demos' fields are reused, missing ones fitted and saved.")] = None,
+    refit: Annotated[bool, typer.Option("--refit", help="Refit and save over fields in --nerfs that were fitted "
+                                        "on other inputs (default: refuse them).")] = False,
     poses: Annotated[str, typer.Option(help="Camera poses for the NeRF: calibration | colmap.")] = "calibration",
     fallback: Annotated[str | None, typer.Option(help="With --poses colmap: 'calibration' on COLMAP failure.")] = None,
     renderer: Annotated[str, typer.Option(
@@ -393,6 +426,10 @@ def augment(
     pivot: Annotated[str, typer.Option(
         help="Frame ε acts in: ee (the recorded end-effector), cam (camera centre), hand (the benchmark's panda "
              "hand, 10.5 cm behind the fingertips, the paper's), or x,y,z metres in the ee frame.")] = "ee",
+    label: Annotated[str, typer.Option(
+        help="Corrective label rule: paper (Eq. 6, one step back), future (the demo pose --label-k steps ahead) "
+             "or deadline (the correction spread over the demo's steps left).")] = "paper",
+    label_k: Annotated[int, typer.Option(help="K of --label future.")] = 3,
     workers: Annotated[int, typer.Option(help="Local worker processes.")] = 1,
     ray: Annotated[str | None, typer.Option(help="'local' or a Ray address: one task per demo.")] = None,
     quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
@@ -409,23 +446,58 @@ def augment(
         raise SpartnInputError(f"--renderer {renderer!r}: choose splat or volume")
     if fill not in ("black", "edge"):
         raise SpartnInputError(f"--fill {fill!r}: choose black or edge")
-    if n_aug < 1 or alpha < 0 or beta < 0:
-        raise SpartnInputError("--n-aug must be ≥ 1 and --alpha/--beta ≥ 0")
+    import json as _json
+
+    from spartn.augment.noise import resolve_noise
+
+    def bound(name: str, text: str):
+        if text == "auto":
+            return text
+        try:
+            value = float(text)
+        except ValueError:
+            raise SpartnInputError(f"--{name} {text!r}: a number or auto") from None
+        if value < 0:
+            raise SpartnInputError(f"--{name} must be ≥ 0, got {text}")
+        return value
+
+    if n_aug < 1:
+        raise SpartnInputError("--n-aug must be ≥ 1")
+    alpha_v, beta_v = bound("alpha", alpha), bound("beta", beta)
+    try:
+        alpha_v, beta_v, noise_record = resolve_noise(data, alpha_v, beta_v, noise_multiple)
+    except ValueError as err:
+        raise SpartnInputError(str(err)) from None
+    if noise_record:
+        typer.echo(f"noise from the demos' p90 step × {noise_multiple:g}: α = {alpha_v:.4f} rad, β = {beta_v:.4f} m")
     window = None
     if steps != "static":
         rng_steps = parse_range(steps)
         window = (min(rng_steps), max(rng_steps))
     try:
-        params = AugmentParams(synthesizer=synth, n_aug=n_aug, alpha=alpha, beta=beta, steps=window, seed=seed,
-                               pivot=pivot)
+        params = AugmentParams(synthesizer=synth, n_aug=n_aug, alpha=alpha_v, beta=beta_v, steps=window, seed=seed,
+                               pivot=pivot, label=label, label_k=label_k,
+                               noise_auto=_json.dumps(noise_record) if noise_record else "")
     except ValueError as e:
-        raise SpartnInputError(f"--pivot: {e}") from None
-    kwargs = {"nerf_dir": nerfs, "poses": poses, "fallback": fallback, "renderer": renderer, "fill": fill}
-    s = run_augment(data, out, params, demos=parse_range(demos), synth_kwargs=kwargs, workers=workers,
-                    ray_address=ray, quiet=quiet)
+        raise SpartnInputError(f"--pivot/--label: {e}") from None
+    from spartn.data import StaleArtefactError
+
+    kwargs = {"nerf_dir": nerfs, "poses": poses, "fallback": fallback, "renderer": renderer, "fill": fill,
+              "refit": refit}
+    try:
+        s = run_augment(data, out, params, demos=parse_range(demos), synth_kwargs=kwargs, workers=workers,
+                        ray_address=ray, quiet=quiet)
+    except StaleArtefactError as err:
+        raise SpartnInputError(f"{err}; use --refit or point --nerfs elsewhere") from None
     fps = f"{s['frames_per_second']:.0f}" if s["frames_per_second"] else "n/a"
     typer.echo(f"wrote {s['out']}: {s['samples']} samples from {s['demos']} demos ({s['skipped']} resumed), "
                f"{100 * s['clipped_fraction']:.2f}% of actions clipped, {fps} frames/s")
+    if synth == "nerf" and s["skipped"] < s["demos"]:  # what this run did with the fields it needed
+        n = s["fields"]
+        typer.echo(f"fields in {nerfs}: {n.get('fitted', 0)} fitted and saved, "
+                   + (f"{n['refitted']} refitted and saved, " if n.get("refitted") else "")
+                   + f"{n.get('reused', 0)} reused" if nerfs is not None else
+                   f"fields: {n.get('unsaved', 0)} fitted, not kept (give --nerfs DIR to save and reuse them)")
 
 
 @app.command("show-aug")
@@ -484,7 +556,12 @@ def train_cmd(
     device: Annotated[str | None, typer.Option(help="torch device (default cpu).")] = None,
     ckpt_every: Annotated[int, typer.Option(help="Checkpoint every K steps.")] = 1000,
     proprio: Annotated[bool, typer.Option("--proprio", help="Also feed T_world_ee to the head.")] = False,
+    time_input: Annotated[bool, typer.Option("--time-input/--no-time-input",
+                                             help="Feed the remaining time max(H - t, 1)/H to the head.")] = False,
+    horizon: Annotated[int, typer.Option(help="H of the time input (GA-DDPG: 20 steps).")] = 20,
     threads: Annotated[int, typer.Option(help="torch threads while training (0: torch's default).")] = 1,
+    ema: Annotated[float, typer.Option(help="EMA decay of the weights per step (0 = off; e.g. 0.999).")] = 0.0,
+    lr_schedule: Annotated[str, typer.Option(help="constant | cosine (decays to 0 at --steps).")] = "constant",
     quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
 ):
     """Behaviour cloning on D (∪ D~): Algorithm 1 line 19. Prints the checkpoint path and final losses."""
@@ -496,7 +573,8 @@ def train_cmd(
     try:
         cfg = TrainConfig(data=data, aug=aug, encoder=encoder, loss=loss, steps=steps, batch=batch, lr=lr, seed=seed,
                           out=out, image_aug=image_aug, weights=weights, resume=resume, device=device,
-                          quiet=quiet, ckpt_every=ckpt_every, proprio=proprio, threads=threads or None)
+                          quiet=quiet, ckpt_every=ckpt_every, proprio=proprio, time_input=time_input,
+                          horizon=horizon, threads=threads or None, ema=ema, lr_schedule=lr_schedule)
         ckpt = train(cfg)
     except ValueError as err:
         if type(err).__name__ == "DatasetError":
@@ -545,6 +623,9 @@ def dagger_cmd(
     lr: Annotated[float, typer.Option(help="Adam learning rate.")] = 5e-4,
     seed: Annotated[int, typer.Option(help="Seed of training and of the rollout scenes.")] = 0,
     init_policy: Annotated[Path | None, typer.Option(help="Start from this BC checkpoint instead of training.")] = None,
+    time_input: Annotated[bool, typer.Option("--time-input/--no-time-input",
+                                             help="Policies get the remaining time max(H - t, 1)/H.")] = False,
+    horizon: Annotated[int, typer.Option(min=1, help="H of the time input.")] = 20,
     quiet: Annotated[bool, typer.Option(help="No progress bars.")] = False,
 ):
     """DAgger (the paper's online baseline): roll out, relabel with the expert, aggregate, retrain."""
@@ -560,7 +641,7 @@ def dagger_cmd(
         raise SpartnInputError(f"{init_policy}: no such file")
     cfg = DaggerConfig(data=data, out=out, objects=objects, rounds=rounds, episodes_per_round=episodes_per_round,
                        steps=steps, encoder=encoder, loss=loss, batch=batch, lr=lr, seed=seed,
-                       init_policy=init_policy, quiet=quiet)
+                       init_policy=init_policy, time_input=time_input, horizon=horizon, quiet=quiet)
     summary = dagger(cfg)
     for r in summary["rounds"]:
         rate = r.get("rollout_success")
@@ -732,18 +813,40 @@ def experiment(
 
 
 def main() -> None:
-    """Entry point: run the app, turning input errors into one line and exit code 2 (no traceback)."""
-    from spartn.data.schema import DatasetError
+    """Entry point: run the app, turning input errors into one line and exit code 2 (no traceback).
+
+    The parser's own usage errors (a bad flag value, an unknown option) are one ``error:`` line too, instead of
+    typer's boxed message; ``--help`` and a bare ``spartn`` still print the full help.
+    """
+    try:  # typer >= 0.2x ships its own copy of click
+        from typer._click.exceptions import ClickException, NoArgsIsHelpError
+    except ImportError:  # pragma: no cover - older typer on the real click
+        from click.exceptions import ClickException, NoArgsIsHelpError
+
+    from spartn.data.schema import DatasetError, StaleArtefactError
     from spartn.policy.inference import CheckpointError
 
     try:
-        app()
-    except (DatasetError, SpartnInputError, CheckpointError) as err:
+        code = app(standalone_mode=False)
+    except NoArgsIsHelpError as err:  # `spartn`, `spartn bench`: the help, as before
+        err.show()
+        sys.exit(err.exit_code)
+    except ClickException as err:
+        ctx = getattr(err, "ctx", None)
+        hint = f" (see {ctx.command_path} --help)" if ctx is not None else ""
+        typer.echo(f"error: {err.format_message()}{hint}", err=True)
+        sys.exit(2)
+    except typer.Abort:
+        typer.echo("error: aborted", err=True)
+        sys.exit(1)
+    except (DatasetError, SpartnInputError, CheckpointError, StaleArtefactError) as err:
         typer.echo(f"error: {err}", err=True)
         sys.exit(2)
     except FileNotFoundError as err:
         typer.echo(f"error: {err.filename or err}: no such file", err=True)
         sys.exit(2)
+    if isinstance(code, int) and code:
+        sys.exit(code)
 
 
 if __name__ == "__main__":

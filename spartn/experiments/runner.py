@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import time
 from dataclasses import dataclass
@@ -115,6 +116,9 @@ def _augment_key(aug_cfg: dict, synth: str) -> dict:
         key.pop("renderer", None)  # only the NeRF synthesizer has a renderer to choose
     if synth != "homography" or key.get("ha_fill", "black") == "black":
         key.pop("ha_fill", None)  # only HA fills out-of-view pixels; the default keys like older runs
+    if key.get("label", "paper") == "paper":  # the paper's rule keys like runs made before label rules existed
+        key.pop("label", None)
+        key.pop("label_k", None)
     return key
 
 
@@ -123,6 +127,23 @@ def _log(quiet: bool, msg: str) -> None:
         from rich.console import Console
 
         Console(stderr=True).print(f"[bold cyan]spartn experiment[/] {msg}")
+
+
+#: Optional [train] keys of the training recipe, passed on only when a profile sets them (so runs made before they
+#: existed keep their cache keys).
+RECIPE_KEYS = ("ema", "lr_schedule")
+
+
+def _recipe(tr: dict) -> dict:
+    return {k: tr[k] for k in RECIPE_KEYS if k in tr}
+
+
+def trials_per_object(ev: dict, n_objects: int) -> int:
+    """Trials per object of one evaluation set: ``⌈episodes / n_objects⌉`` when the profile budgets ``episodes``
+    per set (DESIGN §5: >= 100 per set per seed, whatever the set's size), else its ``trials``."""
+    if "episodes" in ev:
+        return max(1, math.ceil(int(ev["episodes"]) / max(1, n_objects)))
+    return int(ev["trials"])
 
 
 def _train_job(job: dict) -> str:
@@ -193,6 +214,11 @@ def run_experiment(
     (out / "config.json").write_text(json.dumps(config, indent=2))
     cache = Cache(out, force)
     exp, col, aug_cfg, tr, ev = (config[k] for k in ("experiment", "collect", "augment", "train", "eval"))
+    # The remaining-time input joins the policy jobs (and so their cache keys) only when on: runs made before the
+    # option existed, or with it off, keep their caches.
+    time_input = {"time_input": True, "horizon": int(tr.get("horizon", 20))} if tr.get("time_input") else {}
+    if not time_input:
+        tr = {k: v for k, v in tr.items() if k not in ("time_input", "horizon")}
     workers = workers or int(exp.get("workers", 1))
     methods = [parse_method(m) for m in config["methods"]["run"]]
     seeds = list(exp["seeds"])
@@ -235,6 +261,7 @@ def run_experiment(
             workers=workers,
             image_size=int(col["image_size"]),
             quiet=quiet,
+            expert=str(col.get("expert", "deadline")),
         )
         if need_dart:
             collect(
@@ -246,6 +273,7 @@ def run_experiment(
                 workers=workers,
                 image_size=int(col["image_size"]),
                 quiet=quiet,
+                expert=str(col.get("expert", "deadline")),
             )
         from spartn.data import validate
 
@@ -269,8 +297,9 @@ def run_experiment(
         steps = int(config.get("nerf", {}).get("steps", 0))
         cfg = nerf.FieldConfig(steps=steps) if steps else None
         _log(quiet, f"nerf: fitting one radiance field per demo into {nerf_dir}")
+        # refit: this stage's key already says the run's demos changed; its old fields are its own to replace.
         fields = nerf.fit_many(
-            demos_path, None, nerf_dir, config=cfg, workers=workers, ray_address=ray_address, quiet=quiet
+            demos_path, None, nerf_dir, config=cfg, workers=workers, ray_address=ray_address, quiet=quiet, refit=True
         )
         return cache.mark(nerf_dir, key, {"nerfs_fitted": len(fields)})
 
@@ -290,14 +319,21 @@ def run_experiment(
                 info_all[synth] = info
                 continue
             _log(quiet, f"augment: {synth}, N_aug={aug_cfg['n_aug']}")
+            from spartn.augment.noise import resolve_noise
+
+            alpha, beta, noise_record = resolve_noise(demos_path, aug_cfg["alpha"], aug_cfg["beta"],
+                                                      float(aug_cfg.get("noise_multiple", 1.0)))
             params = AugmentParams(
                 synthesizer=synth,
                 n_aug=int(aug_cfg["n_aug"]),
-                alpha=float(aug_cfg["alpha"]),
-                beta=float(aug_cfg["beta"]),
+                alpha=alpha,
+                beta=beta,
+                noise_auto=json.dumps(noise_record) if noise_record else "",
                 steps=tuple(aug_cfg["window"]),
                 seed=int(aug_cfg["seed"]),
                 pivot=aug_cfg.get("pivot", "ee"),
+                label=aug_cfg.get("label", "paper"),
+                label_k=int(aug_cfg.get("label_k", 3)),
             )
             s = augment(
                 demos_path,
@@ -345,6 +381,8 @@ def run_experiment(
                     "out": str(policy_dir(m, seed)),
                     "image_aug": m.image_aug,
                     "quiet": True,
+                    **_recipe(tr),
+                    **time_input,
                 }
                 aug_key = _augment_key(aug_cfg, m.synthesizer) if aug else None
                 paths = {k: os.path.relpath(job[k], out) if job[k] else None for k in ("data", "aug", "out")}
@@ -390,6 +428,8 @@ def run_experiment(
             "seed": int(seed),
             "init_policy": init,
             "quiet": True,
+            **_recipe(tr),
+            **time_input,
         }
 
     timed("train", train_stage)
@@ -403,6 +443,8 @@ def run_experiment(
             limit = int(ev.get("max_objects", 0))
             # A limited set is the first `limit` objects (fixed order): every method sees the same ones.
             objects = set_name if not limit else resolve_objects(set_name)[:limit]
+            n_objects = len(resolve_objects(set_name))
+            trials = trials_per_object(ev, min(n_objects, limit) if limit else n_objects)
             for m in methods:
                 for seed in seeds:
                     unit = out / "eval" / m.name / f"seed_{seed}" / set_name
@@ -410,7 +452,7 @@ def run_experiment(
                     job = {
                         "checkpoint": ckpt,
                         "objects": objects,
-                        "trials": int(ev["trials"]),
+                        "trials": trials,
                         "seed": int(ev["seed"]),
                         "out": str(unit),
                         "videos": int(ev.get("videos", 0)) if seed == seeds[0] else 0,

@@ -30,6 +30,7 @@ from spartn.progress import progress_bar
 
 CHECKPOINT_NAME = "checkpoint.pt"
 CHECKPOINT_FORMAT = "spartn-policy/1"
+LR_SCHEDULES = ("constant", "cosine")
 
 
 @dataclass
@@ -58,6 +59,9 @@ class TrainConfig:
     freeze_fraction: float = 0.2
     gripper_weight: float = 1.0
     proprio: bool = False
+    #: remaining-time input max(horizon − t, 1) / horizon (GA-DDPG's ``use_time``); stored in the checkpoint.
+    time_input: bool = False
+    horizon: int = 20
     head_hidden: tuple[int, ...] = (512, 512)
     #: conv encoder widths (App. D.1 gives the layer counts, not the widths).
     conv_channels: tuple[int, ...] = (16, 32, 64, 128)
@@ -65,6 +69,11 @@ class TrainConfig:
     ckpt_every: int = 1000
     eval_every: int = 250
     log_every: int = 25
+    #: Exponential moving average of the weights (and batch-norm statistics), decay per step; 0 = off. With it on,
+    #: the checkpoint's policy is the average (torch.optim.swa_utils), which cuts seed-to-seed spread.
+    ema: float = 0.0
+    #: Learning-rate schedule: "constant" (App. D.1) or "cosine" (decays to 0 at ``steps``).
+    lr_schedule: str = "constant"
     #: torch intra-op threads while training (None: leave torch's setting). One by default: on a shared
     #: 2-core machine two OpenMP threads measured 7× slower per step than one (spin-wait contention).
     threads: int | None = 1
@@ -80,6 +89,12 @@ class TrainConfig:
             raise ValueError("p_aug must be in [0, 1] and freeze_fraction in [0, 1)")
         if self.lr <= 0:
             raise ValueError(f"lr must be positive, got {self.lr}")
+        if not 0.0 <= self.ema < 1.0:
+            raise ValueError(f"ema must be in [0, 1), got {self.ema}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"unknown lr_schedule {self.lr_schedule!r} (choose from {', '.join(LR_SCHEDULES)})")
+        if self.horizon < 1:
+            raise ValueError(f"horizon must be at least 1 step, got {self.horizon}")
         self.head_hidden = tuple(int(h) for h in self.head_hidden)
         self.conv_channels = tuple(int(c) for c in self.conv_channels)
         self.conv_fc = tuple(int(c) for c in self.conv_fc)
@@ -130,7 +145,8 @@ def _batch_loss(model, batch: SampleSet, scale: torch.Tensor, cfg: TrainConfig, 
     x = BCPolicy.preprocess(batch.images.to(device))
     if augment is not None:
         x = augment(x)
-    out = model.forward_float(x, batch.T_world_ee.to(device) if cfg.proprio else None)
+    out = model.forward_float(x, batch.T_world_ee.to(device) if cfg.proprio else None,
+                              batch.steps.to(device) if cfg.time_input else None)
     return bc_loss(out.pose, out.gripper_logit, batch.actions.to(device), scale, cfg.loss, cfg.gripper_weight)
 
 
@@ -209,7 +225,8 @@ def _torch_settings(threads: int | None):
 
 def build_policy(cfg: TrainConfig, image_size: tuple[int, int]) -> BCPolicy:
     pcfg = PolicyConfig(encoder=cfg.encoder, image_size=tuple(image_size), head_hidden=cfg.head_hidden,
-                        conv_channels=cfg.conv_channels, conv_fc=cfg.conv_fc, proprio=cfg.proprio)
+                        conv_channels=cfg.conv_channels, conv_fc=cfg.conv_fc, proprio=cfg.proprio,
+                        time_input=cfg.time_input, horizon=cfg.horizon)
     return BCPolicy(pcfg, weights=cfg.weights)
 
 
@@ -224,7 +241,6 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
     """
     cfg = config
     out = Path(cfg.out)
-    out.mkdir(parents=True, exist_ok=True)
     ckpt_path = out / CHECKPOINT_NAME
     device = torch.device(cfg.device or "cpu")
     if data is None:
@@ -235,20 +251,30 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
             elif source is not None:
                 extras += list(source)
         data = load_training_data(cfg.data, cfg.aug, extras or None)
+    out.mkdir(parents=True, exist_ok=True)  # only once the inputs have been read: a bad one leaves no folder
 
     with _torch_settings(cfg.threads):
         torch.manual_seed(cfg.seed)
         model = build_policy(cfg, data.image_size).to(device)
         optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+        scheduler = (torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=cfg.steps)
+                     if cfg.lr_schedule == "cosine" else None)
+        ema = (torch.optim.swa_utils.AveragedModel(
+            model, multi_avg_fn=torch.optim.swa_utils.get_ema_multi_avg_fn(cfg.ema), use_buffers=True)
+            if cfg.ema > 0 else None)
         sampler = MixedSampler(data.original, data.augmented, cfg.batch, cfg.seed, cfg.p_aug)
         scale = torch.as_tensor(data.action_scale, dtype=torch.float32, device=device)
         augment = ImageAugment(data.image_size) if cfg.image_aug else None
         step, log = 0, []
         if cfg.resume and ckpt_path.exists():
             ckpt = torch.load(ckpt_path, map_location=device, weights_only=False)
-            _check_resumable(ckpt, cfg)
-            model.load_state_dict(ckpt["model"])
+            _check_resumable(ckpt, cfg, data)
+            model.load_state_dict(ckpt.get("raw_model", ckpt["model"]))
             optimizer.load_state_dict(ckpt["optimizer"])
+            if scheduler is not None and "scheduler" in ckpt:
+                scheduler.load_state_dict(ckpt["scheduler"])
+            if ema is not None and "ema" in ckpt:
+                ema.load_state_dict(ckpt["ema"])
             sampler.load_state_dict(ckpt["sampler"])
             torch.set_rng_state(ckpt["torch_rng"])
             step, log = int(ckpt["step"]), list(ckpt.get("log", []))
@@ -262,7 +288,10 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
                 "train_config": cfg.to_dict(),
                 "action_scale": np.asarray(data.action_scale, dtype=np.float64).tolist(),
                 "image_size": list(data.image_size),
-                "model": model.state_dict(),
+                # The policy is the weight average when EMA is on; the raw weights are kept to resume.
+                "model": (ema.module if ema is not None else model).state_dict(),
+                **({"raw_model": model.state_dict(), "ema": ema.state_dict()} if ema is not None else {}),
+                **({"scheduler": scheduler.state_dict()} if scheduler is not None else {}),
                 "optimizer": optimizer.state_dict(),
                 "sampler": sampler.state_dict(),
                 "torch_rng": torch.get_rng_state(),
@@ -287,6 +316,10 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 optimizer.step()
+                if scheduler is not None:
+                    scheduler.step()
+                if ema is not None:
+                    ema.update_parameters(model)
                 step += 1
                 for key, value in (("loss", float(loss.detach())), *parts.items(),
                                    ("aug_fraction", float(from_aug.float().mean())), ("n", 1)):
@@ -297,7 +330,8 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
                               "frozen_encoder": step <= cfg.freeze_steps,
                               "elapsed_s": round(time.perf_counter() - t_start, 3)}
                     if step % cfg.eval_every == 0 or step == cfg.steps:
-                        v = validation_losses(model, data.valid, scale, cfg, device)
+                        v = validation_losses(ema.module if ema is not None else model, data.valid, scale, cfg,
+                                              device)
                         record["valid_loss"] = None if v is None else v["loss"]
                         if v is not None:
                             record.update(valid_pose=v["pose"], valid_gripper=v["gripper"])
@@ -311,9 +345,16 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
     return ckpt_path
 
 
-def _check_resumable(ckpt: dict, cfg: TrainConfig) -> None:
+def _check_resumable(ckpt: dict, cfg: TrainConfig, data=None) -> None:
+    """A checkpoint resumes only the run it came from: same settings and, when it records them, the same data."""
     old = ckpt.get("train_config", {})
-    for key in ("encoder", "loss", "batch", "proprio", "seed"):
+    was = ckpt.get("data", {}).get("fingerprint")
+    if data is not None and was is not None and was != data.fingerprint():
+        d = ckpt["data"]
+        raise ValueError(f"--resume: the checkpoint was trained on other data ({d['original_samples']} original + "
+                         f"{d['augmented_samples']} augmented samples, fingerprint {was}); this run has "
+                         f"{len(data.original)} + {len(data.augmented)}, fingerprint {data.fingerprint()}")
+    for key in ("encoder", "loss", "batch", "proprio", "time_input", "horizon", "seed", "ema", "lr_schedule"):
         if key in old and old[key] != getattr(cfg, key) and not (
             isinstance(old[key], list) and tuple(old[key]) == getattr(cfg, key)
         ):
