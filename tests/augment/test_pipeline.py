@@ -306,6 +306,6 @@ def test_params_attrs():
     pivot as a name or an [x, y, z] list."""
     a = AugmentParams(synthesizer="nerf", n_aug=4, alpha=0.1, beta=0.002, steps=(5, 13), seed=3).to_attrs()
     assert a == {"synthesizer": "nerf", "n_aug": 4, "alpha": 0.1, "beta": 0.002, "steps": [5, 13], "seed": 3,
-                 "pivot": "ee"}
+                 "pivot": "ee", "label": "paper", "label_k": 3, "noise_auto": ""}
     b = AugmentParams(steps=None, pivot="hand").to_attrs()
     assert b["steps"] == "static" and b["pivot"] == [0.0, 0.0, -0.105] and isinstance(b["pivot"], list)
