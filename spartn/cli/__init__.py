@@ -1,0 +1,35 @@
+"""``spartn`` command line: a thin typer shell over the library functions of each stage,
+one module per stage.
+
+Every command imports its stage lazily so ``spartn --help`` stays fast. Library errors that describe bad
+input (``DatasetError``, ``SpartnInputError``) become one line on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+import typer
+
+from spartn.cli.common import SpartnInputError, app, bench_app, fail, parse_range  # noqa: F401
+
+# Importing a stage's module registers its commands; this order is the order of ``spartn --help``.
+for _stage in ("data", "sim", "nerf", "augment", "policy", "poses", "experiment", "bench"):
+    importlib.import_module(f"spartn.cli.{_stage}")
+
+
+def main() -> None:
+    """Entry point: run the app, turning input errors into one line and exit code 2 (no traceback)."""
+    from spartn.data.schema import DatasetError
+    from spartn.policy.inference import CheckpointError
+
+    try:
+        app()
+    except (DatasetError, SpartnInputError, CheckpointError) as err:
+        typer.echo(f"error: {err}", err=True)
+        sys.exit(2)
+    except FileNotFoundError as err:
+        typer.echo(f"error: {err.filename or err}: no such file", err=True)
+        sys.exit(2)
+

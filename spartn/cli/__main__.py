@@ -1,0 +1,5 @@
+"""``python -m spartn.cli``."""
+
+from spartn.cli import main
+
+main()

@@ -1,0 +1,83 @@
+"""Augmentation commands (issue 5): augment, show-aug."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from spartn.cli.common import SpartnInputError, app, parse_range
+
+
+@app.command()
+def augment(
+    data: Annotated[Path, typer.Argument(help="Source demonstrations (DESIGN §3; never modified).")],
+    out: Annotated[Path, typer.Option(help="Augmented HDF5 to write.")] = Path("aug.hdf5"),
+    synth: Annotated[str, typer.Option(help="Synthesizer: nerf | homography | oracle.")] = "nerf",
+    n_aug: Annotated[int, typer.Option(help="Augmented samples per step (N_aug).")] = 100,
+    alpha: Annotated[float, typer.Option(help="Rotation bound α, radians (sim 0.2, real 0.05).")] = 0.2,
+    beta: Annotated[float, typer.Option(help="Translation bound β, metres (sim 0.003, real 0.0004).")] = 0.003,
+    steps: Annotated[str, typer.Option(help="Inclusive window A-B, or 'static' (before the gripper closes).")] = "5-13",
+    demos: Annotated[str | None, typer.Option(help="Demo indices, e.g. 0-9 (default all).")] = None,
+    nerfs: Annotated[Path | None, typer.Option(help="Fitted fields (fit-nerf --out); fit if missing.")] = None,
+    poses: Annotated[str, typer.Option(help="Camera poses for the NeRF: calibration | colmap.")] = "calibration",
+    fallback: Annotated[str | None, typer.Option(help="With --poses colmap: 'calibration' on COLMAP failure.")] = None,
+    renderer: Annotated[str, typer.Option(
+        help="NeRF renderer: splat (baked points, holes ray-marched; fast) or volume (every pixel).")] = "splat",
+    fill: Annotated[str, typer.Option(
+        help="Homography: out-of-view pixels black (default) or edge (nearest edge pixel repeated).")] = "black",
+    seed: Annotated[int, typer.Option(help="Seed of NoiseDist.")] = 0,
+    pivot: Annotated[str, typer.Option(
+        help="Frame ε acts in: ee (the recorded end-effector), cam (camera centre), hand (the benchmark's panda "
+             "hand, 10.5 cm behind the fingertips, the paper's), or x,y,z metres in the ee frame.")] = "ee",
+    workers: Annotated[int, typer.Option(help="Local worker processes.")] = 1,
+    ray: Annotated[str | None, typer.Option(help="'local' or a Ray address: one task per demo.")] = None,
+    quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
+):
+    """Algorithm 1: perturb, label, render, splice and write N_aug samples per step of each demo's window."""
+    from spartn.augment import AugmentParams
+    from spartn.augment import augment as run_augment
+
+    if synth not in ("nerf", "homography", "oracle"):
+        raise SpartnInputError(f"--synth {synth!r}: choose nerf, homography or oracle")
+    if poses not in ("calibration", "colmap"):
+        raise SpartnInputError(f"--poses {poses!r}: choose calibration or colmap")
+    if renderer not in ("splat", "volume"):
+        raise SpartnInputError(f"--renderer {renderer!r}: choose splat or volume")
+    if fill not in ("black", "edge"):
+        raise SpartnInputError(f"--fill {fill!r}: choose black or edge")
+    if n_aug < 1 or alpha < 0 or beta < 0:
+        raise SpartnInputError("--n-aug must be ≥ 1 and --alpha/--beta ≥ 0")
+    window = None
+    if steps != "static":
+        rng_steps = parse_range(steps)
+        window = (min(rng_steps), max(rng_steps))
+    try:
+        params = AugmentParams(synthesizer=synth, n_aug=n_aug, alpha=alpha, beta=beta, steps=window, seed=seed,
+                               pivot=pivot)
+    except ValueError as e:
+        raise SpartnInputError(f"--pivot: {e}") from None
+    kwargs = {"nerf_dir": nerfs, "poses": poses, "fallback": fallback, "renderer": renderer, "fill": fill}
+    s = run_augment(data, out, params, demos=parse_range(demos), synth_kwargs=kwargs, workers=workers,
+                    ray_address=ray, quiet=quiet)
+    fps = f"{s['frames_per_second']:.0f}" if s["frames_per_second"] else "n/a"
+    typer.echo(f"wrote {s['out']}: {s['samples']} samples from {s['demos']} demos ({s['skipped']} resumed), "
+               f"{100 * s['clipped_fraction']:.2f}% of actions clipped, {fps} frames/s")
+
+
+@app.command("show-aug")
+def show_aug(
+    aug: Annotated[Path, typer.Argument(help="An augmented set written by `spartn augment`.")],
+    source: Annotated[Path, typer.Option(help="Its source demonstrations.")] = ...,
+    demo: Annotated[int, typer.Option(help="Demo index.")] = 0,
+    out: Annotated[Path, typer.Option(help="PNG to write.")] = Path("aug_grid.png"),
+    samples: Annotated[int, typer.Option(help="Augmented samples per row.")] = 4,
+    oracle: Annotated[bool | None, typer.Option(
+        "--oracle/--no-oracle",
+        help="Add the simulator's render at the same poses (default: when the demo records a sim scene).")] = None,
+):
+    """Grid of original view, perturbed renders (with the corrective translation arrow) and oracle renders."""
+    from spartn.augment.figures import show_augmented
+
+    typer.echo(f"wrote {show_augmented(aug, source, demo, out, samples=samples, oracle=oracle)}")

@@ -1,0 +1,170 @@
+"""``spartn bench …``: benchmarks that print measured numbers (collect, nerf, augment, policy, poses)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from spartn.cli.common import SpartnInputError, bench_app, parse_range
+from spartn.cli.nerf import _nerf_config
+from spartn.cli.sim import _objects_or_fail
+
+
+@bench_app.command("collect")
+def bench_collect(
+    episodes: Annotated[int, typer.Option(min=1, help="Episodes to collect.")] = 20,
+    workers: Annotated[int, typer.Option(min=1, help="Worker processes.")] = 1,
+    objects: Annotated[str, typer.Option(help="Object set.")] = "train",
+    dart: Annotated[bool, typer.Option("--dart/--no-dart")] = False,
+    seed: Annotated[int, typer.Option()] = 0,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+):
+    """Time demonstration collection: episodes/s and render ms/frame (measured, on this machine)."""
+    import tempfile
+    import time
+
+    import numpy as np
+
+    from spartn.sim.collect import collect as run_collect
+    from spartn.sim.scene import GraspScene, SceneConfig
+
+    objs = _objects_or_fail(objects)
+    with GraspScene(SceneConfig()) as scene:
+        scene.reset(objs[0], seed)
+        scene.observe()
+        t0 = time.perf_counter()
+        for _ in range(20):
+            scene.observe()
+        obs_ms = (time.perf_counter() - t0) / 20 * 1e3
+        T = scene.ee_pose() @ scene.T_ee_cam
+        t0 = time.perf_counter()
+        for _ in range(20):
+            scene.render_wrist(T)
+        oracle_ms = (time.perf_counter() - t0) / 20 * 1e3
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        path = run_collect(objs, episodes, seed, Path(tmp) / "bench.hdf5", dart=dart, workers=workers, quiet=True)
+        wall = time.perf_counter() - t0
+        from spartn.data import load_demos
+
+        demos, _ = load_demos(path, images=False)
+    steps = sum(len(d) for d in demos)
+    result = {
+        "episodes": episodes, "workers": workers, "dart": dart, "wall_s": round(wall, 2),
+        "episodes_per_s": round(episodes / wall, 3), "steps_per_s": round(steps / wall, 1),
+        "success_rate": float(np.mean([bool(d.success) for d in demos])),
+        "observe_ms": round(obs_ms, 2), "render_wrist_ms": round(oracle_ms, 2),
+        "projected_200_demos_s": round(200 / (episodes / wall), 1),
+    }
+    if as_json:
+        typer.echo(json.dumps(result))
+    else:
+        for k, v in result.items():
+            typer.echo(f"{k}: {v}")
+
+
+@bench_app.command("nerf")
+def bench_nerf_cmd(
+    demos: Annotated[int, typer.Option(help="Benchmark demos to fit.")] = 10,
+    data: Annotated[Path | None, typer.Option(help="Use this dataset instead of collecting demos.")] = None,
+    iters: Annotated[int | None, typer.Option(help="Optimisation steps per field.")] = None,
+    threads: Annotated[int | None, typer.Option(help="torch threads (default: torch's choice).")] = None,
+    device: Annotated[str | None, typer.Option(help="cpu, cuda … (default: CUDA if available).")] = None,
+    seed: Annotated[int, typer.Option(help="Collection and training seed.")] = 0,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+):
+    """Fit time, held-out/perturbed PSNR+SSIM and batched render speed of demo fields."""
+    from spartn.nerf.audit import bench_nerf
+
+    result = bench_nerf(demos, data=data, config=_nerf_config(iters, 4, seed), device=device, threads=threads,
+                        seed=seed, quiet=False)
+    if as_json:
+        typer.echo(json.dumps(result))
+        return
+    for k, v in result.items():
+        if k not in ("config", "fit_seconds"):
+            typer.echo(f"{k}: {v}")
+
+
+@bench_app.command("augment")
+def bench_augment(
+    data: Annotated[Path | None, typer.Option(help="Benchmark demos (default: collect 2 with the simulator).")] = None,
+    demos: Annotated[int, typer.Option(help="Demos to augment.")] = 2,
+    n_aug: Annotated[int, typer.Option(help="N_aug.")] = 20,
+    synths: Annotated[str, typer.Option(help="Comma-separated synthesizers.")] = "homography,oracle,nerf",
+    renderer: Annotated[str, typer.Option(help="NeRF renderer: splat (baked points) | volume.")] = "splat",
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+):
+    """Frames per second of each synthesizer (render + splice + label; NeRF fitting timed separately)."""
+    from spartn.augment.bench import bench_augment as run_bench
+
+    if renderer not in ("splat", "volume"):
+        raise SpartnInputError(f"--renderer {renderer!r}: expected splat or volume")
+    result = run_bench(data=data, demos=demos, n_aug=n_aug, synths=synths.split(","), renderer=renderer)
+    typer.echo(json.dumps(result) if as_json else "\n".join(f"{k}: {v}" for k, v in result.items()))
+
+
+@bench_app.command("policy")
+def bench_policy_cmd(
+    encoder: Annotated[str, typer.Option(help="conv | resnet18.")] = "conv",
+    image_size: Annotated[int, typer.Option(help="Square image size.")] = 96,
+    checkpoint: Annotated[Path | None, typer.Option(help="Time this checkpoint instead of a fresh network.")] = None,
+    act_calls: Annotated[int, typer.Option(help="Timed act() calls.")] = 200,
+    train_steps: Annotated[int, typer.Option(help="Timed training steps (0: skip).")] = 20,
+    batch: Annotated[int, typer.Option(help="Training batch.")] = 64,
+    train_threads: Annotated[int, typer.Option(help="torch threads while training.")] = 1,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+):
+    """Policy latency (act on 1 CPU thread; target ≤ 10 ms for conv at 96×96) and training steps/s."""
+    from spartn.policy.bench import bench_policy
+
+    if encoder not in ("conv", "resnet18"):
+        raise SpartnInputError(f"--encoder {encoder!r}: choose conv or resnet18")
+    r = bench_policy(encoder=encoder, image_size=image_size, act_calls=act_calls, train_steps=train_steps,
+                     batch=batch, checkpoint=checkpoint, train_threads=train_threads)
+    if as_json:
+        typer.echo(json.dumps(r))
+        return
+    typer.echo(f"act: {r['act_ms_median']:.2f} ms median, {r['act_ms_p90']:.2f} ms p90 ({r['encoder']}, "
+               f"{r['image_size'][0]}x{r['image_size'][1]}, 1 thread)")
+    if "train_steps_per_s" in r:
+        typer.echo(f"train: {r['train_steps_per_s']:.2f} steps/s at batch {r['train_batch']} "
+                   f"({r['train_threads']} threads); loader {r['loader_samples_per_s']:.0f} samples/s")
+
+
+@bench_app.command("poses")
+def bench_poses_cmd(
+    data: Annotated[Path | None, typer.Option(help="Benchmark demos (default: synthetic textured scenes).")] = None,
+    demos: Annotated[str | None, typer.Option(help="Demo range of --data, e.g. 0-3.")] = None,
+    synthetic: Annotated[int, typer.Option(help="Synthetic scenes when no --data.")] = 2,
+    frames: Annotated[int, typer.Option(help="Frames per synthetic demo.")] = 14,
+    scan: Annotated[int, typer.Option(help="Pre-demo scan views per synthetic demo (§5.1).")] = 0,
+    noise_mm: Annotated[float, typer.Option(help="Calibration centre noise (mm).")] = 5.0,
+    noise_deg: Annotated[float, typer.Option(help="Calibration rotation noise (degrees).")] = 1.0,
+    nerf_steps: Annotated[int, typer.Option(help="Field training steps (0 = poses only).")] = 500,
+    perturb: Annotated[int, typer.Option(help="SPARTN perturbations rendered per demo.")] = 16,
+    matcher: Annotated[str, typer.Option(help="COLMAP matcher: sequential or exhaustive.")] = "sequential",
+    seed: Annotated[int, typer.Option(help="Seed.")] = 0,
+    device: Annotated[str | None, typer.Option(help="Torch device for the fields (default: auto).")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+):
+    """COLMAP vs exact vs noisy calibration poses: registration, centre error, NeRF PSNR on SPARTN perturbations."""
+    from spartn.poses.report import bench_poses
+
+    r = bench_poses(path=data, demos=parse_range(demos), n_synthetic=synthetic, n_frames=frames, n_scan=scan,
+                    noise_mm=noise_mm, noise_deg=noise_deg, nerf_steps=nerf_steps, n_perturb=perturb, seed=seed,
+                    matcher=matcher, device=device, quiet=not sys.stderr.isatty())
+    if as_json:
+        typer.echo(json.dumps(r))
+        return
+    m = r["mean"]
+    line = (f"{r['source']}: {len(r['demos'])} demos, registered {100 * m['registered_fraction']:.0f}%, "
+            f"centres {m['center_error_mm_mean']:.2f} mm, rotations {m['rotation_error_deg_mean']:.2f} deg")
+    if "psnr_colmap" in m:
+        line += (f"; PSNR exact {m['psnr_exact']:.2f} / colmap {m['psnr_colmap']:.2f} / "
+                 f"noisy {m['psnr_noisy']:.2f} dB")
+    typer.echo(line)

@@ -1,0 +1,72 @@
+"""Dataset commands (issue 2): validate, info, export-transforms."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from spartn.cli.common import app
+
+
+@app.command()
+def validate(file: Annotated[Path, typer.Argument(help="A DESIGN §3 dataset (original or augmented).")]):
+    """Check every rule of the dataset layout; print a one-line verdict (exit 2 on the first broken rule)."""
+    from spartn.data import validate as validate_file
+
+    summary = validate_file(file)
+    kind = "augmented set" if summary["augmented"] else "dataset"
+    typer.echo(
+        f"ok: {file}: {kind}, {summary['demos']} demos, {summary['steps']} steps, "
+        f"{summary['height']}x{summary['width']} images"
+    )
+
+
+@app.command()
+def info(
+    file: Annotated[Path, typer.Argument(help="A DESIGN §3 dataset.")],
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")] = False,
+):
+    """Summarise a dataset: demos, steps, image size, success rate, objects."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from spartn.data import validate as validate_file
+
+    s = validate_file(file)
+    if as_json:
+        typer.echo(json.dumps({k: v for k, v in s.items()}, default=str))
+        return
+    table = Table(title=str(file), show_header=False)
+    rate = "unknown" if s["success_rate"] is None else f"{100 * s['success_rate']:.1f}%"
+    rows = [
+        ("kind", "augmented" if s["augmented"] else "demonstrations"),
+        ("demos", str(s["demos"])),
+        ("steps", str(s["steps"])),
+        ("image size", f"{s['height']}x{s['width']}"),
+        ("success rate", rate),
+        ("objects", f"{len(s['objects'])}: " + ", ".join(s["objects"][:8]) + (" ..." if len(s["objects"]) > 8 else "")),
+    ]
+    for key in ("synthesizer", "alpha", "beta", "n_aug", "seed"):
+        if key in s["attrs"]:
+            rows.append((key, str(s["attrs"][key])))
+    for k, v in rows:
+        table.add_row(k, v)
+    Console().print(table)
+
+
+@app.command("export-transforms")
+def export_transforms(
+    file: Annotated[Path, typer.Argument(help="A DESIGN §3 dataset.")],
+    demo: Annotated[int, typer.Option(help="Demo index.")] = 0,
+    out: Annotated[Path, typer.Option(help="Output folder (transforms.json + images/ + mask.png).")] = Path(
+        "transforms"
+    ),
+):
+    """Export one demo as a nerfstudio/instant-ngp transforms.json folder (OpenGL c2w)."""
+    from spartn.data.transforms_json import export_demo
+
+    path = export_demo(file, demo, out)
+    typer.echo(f"wrote {path}")

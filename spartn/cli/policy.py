@@ -1,0 +1,114 @@
+"""Policy commands (issue 6): train, policy-error, dagger."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from spartn.cli.common import SpartnInputError, app
+
+
+@app.command("train")
+def train_cmd(
+    data: Annotated[Path, typer.Option(help="Original demonstrations D (DESIGN §3).")],
+    out: Annotated[Path, typer.Option(help="Run folder: checkpoint.pt, train_log.jsonl, loss_curve.png.")],
+    aug: Annotated[Path | None, typer.Option(help="Augmented set D~, mixed 50/50 with D (§3.4).")] = None,
+    encoder: Annotated[str, typer.Option(help="conv (App. D.1, CPU default) | resnet18 (App. C.1).")] = "conv",
+    loss: Annotated[str, typer.Option(help="Pose loss: mse | point-matching.")] = "mse",
+    steps: Annotated[int, typer.Option(help="Gradient steps.")] = 2000,
+    batch: Annotated[int, typer.Option(help="Mini-batch size.")] = 64,
+    lr: Annotated[float, typer.Option(help="Adam learning rate.")] = 5e-4,
+    seed: Annotated[int, typer.Option(help="Seed (same seed, same weights).")] = 0,
+    image_aug: Annotated[bool, typer.Option("--image-aug", help="Random crop + colour jitter.")] = False,
+    weights: Annotated[Path | None, typer.Option(help="Local ResNet-18 ImageNet state dict (resnet18).")] = None,
+    resume: Annotated[bool, typer.Option("--resume", help="Continue from OUT/checkpoint.pt.")] = False,
+    device: Annotated[str | None, typer.Option(help="torch device (default cpu).")] = None,
+    ckpt_every: Annotated[int, typer.Option(help="Checkpoint every K steps.")] = 1000,
+    proprio: Annotated[bool, typer.Option("--proprio", help="Also feed T_world_ee to the head.")] = False,
+    threads: Annotated[int, typer.Option(help="torch threads while training (0: torch's default).")] = 1,
+    quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
+):
+    """Behaviour cloning on D (∪ D~): Algorithm 1 line 19. Prints the checkpoint path and final losses."""
+    from spartn.policy import TrainConfig, train
+
+    for path in (data, aug, weights):
+        if path is not None and not path.exists():
+            raise SpartnInputError(f"{path}: no such file")
+    try:
+        cfg = TrainConfig(data=data, aug=aug, encoder=encoder, loss=loss, steps=steps, batch=batch, lr=lr, seed=seed,
+                          out=out, image_aug=image_aug, weights=weights, resume=resume, device=device,
+                          quiet=quiet, ckpt_every=ckpt_every, proprio=proprio, threads=threads or None)
+        ckpt = train(cfg)
+    except ValueError as err:
+        if type(err).__name__ == "DatasetError":
+            raise
+        raise SpartnInputError(str(err)) from None
+    log = json.loads((out / "train_log.jsonl").read_text().splitlines()[-1])
+    valid = log.get("valid_loss")
+    typer.echo(f"wrote {ckpt}: step {log['step']}, train loss {log['loss']:.4f}"
+               + (f", valid loss {valid:.4f}" if valid is not None else ""))
+
+
+@app.command("policy-error")
+def policy_error(
+    checkpoint: Annotated[Path, typer.Argument(help="A policy checkpoint (or its run folder).")],
+    data: Annotated[Path, typer.Option(help="Demonstrations to compare with (DESIGN §3), ideally unseen ones.")],
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+):
+    """Offline action error on a demo file: translation / rotation / gripper, normalised and decoded."""
+    from spartn.policy import Policy
+    from spartn.policy.offline import action_errors
+
+    if not data.exists():
+        raise SpartnInputError(f"{data}: no such file")
+    r = action_errors(Policy.load(checkpoint), data)  # a bad checkpoint or dataset is one line (main)
+    if as_json:
+        typer.echo(json.dumps(r))
+        return
+    typer.echo(f"{r['frames']} frames: |Δ| translation {r['translation_abs_error']:.4f} "
+               f"({1000 * r['translation_error_m']:.1f} mm), rotation {r['rotation_abs_error']:.4f} "
+               f"({math.degrees(r['rotation_error_rad']):.2f}°), gripper disagreement "
+               f"{100 * r['gripper_disagreement']:.1f} %")
+
+
+@app.command("dagger")
+def dagger_cmd(
+    data: Annotated[Path, typer.Option(help="Expert demonstrations to start from (DESIGN §3).")],
+    out: Annotated[Path, typer.Option(help="Run folder (round_<r>/ checkpoints, aggregated data).")] = Path(
+        "runs/dagger"),
+    objects: Annotated[str, typer.Option(help="Objects to roll out on: train | heldout-id | paths.")] = "train",
+    rounds: Annotated[int, typer.Option(help="DAgger rounds after the initial BC policy.")] = 2,
+    episodes_per_round: Annotated[int, typer.Option(help="Policy rollouts relabelled per round.")] = 10,
+    steps: Annotated[int, typer.Option(help="BC steps per (re)training.")] = 2000,
+    encoder: Annotated[str, typer.Option(help="conv | resnet18.")] = "conv",
+    loss: Annotated[str, typer.Option(help="mse | point-matching.")] = "mse",
+    batch: Annotated[int, typer.Option(help="Mini-batch size.")] = 64,
+    lr: Annotated[float, typer.Option(help="Adam learning rate.")] = 5e-4,
+    seed: Annotated[int, typer.Option(help="Seed of training and of the rollout scenes.")] = 0,
+    init_policy: Annotated[Path | None, typer.Option(help="Start from this BC checkpoint instead of training.")] = None,
+    quiet: Annotated[bool, typer.Option(help="No progress bars.")] = False,
+):
+    """DAgger (the paper's online baseline): roll out, relabel with the expert, aggregate, retrain."""
+    from spartn.sim.dagger import DaggerConfig, dagger
+
+    if not data.exists():
+        raise SpartnInputError(f"{data}: no such file")
+    if rounds < 0 or episodes_per_round < 1:
+        raise SpartnInputError("--rounds must be ≥ 0 and --episodes-per-round ≥ 1")
+    if encoder not in ("conv", "resnet18") or loss not in ("mse", "point-matching"):
+        raise SpartnInputError(f"--encoder {encoder!r} / --loss {loss!r}: choose conv|resnet18, mse|point-matching")
+    if init_policy is not None and not init_policy.exists():
+        raise SpartnInputError(f"{init_policy}: no such file")
+    cfg = DaggerConfig(data=data, out=out, objects=objects, rounds=rounds, episodes_per_round=episodes_per_round,
+                       steps=steps, encoder=encoder, loss=loss, batch=batch, lr=lr, seed=seed,
+                       init_policy=init_policy, quiet=quiet)
+    summary = dagger(cfg)
+    for r in summary["rounds"]:
+        rate = r.get("rollout_success")
+        typer.echo(f"round {r['round']}: {r['dagger_samples']} relabelled samples"
+                   + (f", rollout success {100 * rate:.0f}%" if rate is not None else ""))
+    typer.echo(f"wrote {summary['checkpoint']}")
