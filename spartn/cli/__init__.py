@@ -2,7 +2,8 @@
 one module per stage.
 
 Every command imports its stage lazily so ``spartn --help`` stays fast. Library errors that describe bad
-input (``DatasetError``, ``SpartnInputError``) become one line on stderr and exit code 2.
+input (:mod:`spartn.errors`: ``DatasetError``, ``SpartnInputError``, ``CheckpointError``) become one line on
+stderr and exit code 2.
 """
 
 from __future__ import annotations
@@ -12,7 +13,8 @@ import sys
 
 import typer
 
-from spartn.cli.common import SpartnInputError, app, bench_app, fail, parse_range  # noqa: F401
+from spartn.cli.common import app, bench_app, fail, parse_range  # noqa: F401
+from spartn.errors import INPUT_ERRORS, SpartnInputError  # noqa: F401
 
 # Importing a stage's module registers its commands; this order is the order of ``spartn --help``.
 for _stage in ("data", "sim", "nerf", "augment", "policy", "poses", "experiment", "bench"):
@@ -21,12 +23,9 @@ for _stage in ("data", "sim", "nerf", "augment", "policy", "poses", "experiment"
 
 def main() -> None:
     """Entry point: run the app, turning input errors into one line and exit code 2 (no traceback)."""
-    from spartn.data.schema import DatasetError
-    from spartn.policy.inference import CheckpointError
-
     try:
         app()
-    except (DatasetError, SpartnInputError, CheckpointError) as err:
+    except INPUT_ERRORS as err:
         typer.echo(f"error: {err}", err=True)
         sys.exit(2)
     except FileNotFoundError as err:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import typer
 
+from spartn.errors import SpartnInputError
+
 app = typer.Typer(
     name="spartn",
     help="SPARTN: NeRF-based corrective augmentation for eye-in-hand behaviour cloning.",
@@ -13,10 +15,6 @@ app = typer.Typer(
 )
 bench_app = typer.Typer(help="Benchmarks that print measured numbers (JSON with --json).", no_args_is_help=True)
 app.add_typer(bench_app, name="bench")
-
-
-class SpartnInputError(ValueError):
-    """Bad user input outside a dataset file (a flag, a path, a range): reported as one line, exit 2."""
 
 
 def fail(message: str, code: int = 2):

@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from spartn.errors import DatasetError  # noqa: F401  (raised here before spartn.errors existed)
+
 SPARTN_VERSION = "0.1.0"
 
 CAMERA_NAME = "robot0_eye_in_hand"
@@ -23,15 +25,6 @@ GRIPPER_QPOS_KEY = "robot0_gripper_qpos"
 GRIPPER_MASK_PATH = "spartn/gripper_mask"
 #: Extra per-sample arrays of an augmented file (DESIGN §3).
 AUGMENT_KEYS = ("source_step", "perturbation")
-
-
-class DatasetError(ValueError):
-    """A dataset breaks DESIGN §3. ``str()`` is one line: ``FILE: demo_3: obs/robot0_eef_quat: reason``."""
-
-    def __init__(self, path, demo: str | None, fieldname: str | None, reason: str):
-        self.path, self.demo, self.field, self.reason = str(path), demo, fieldname, reason
-        parts = [self.path, demo, fieldname, reason]
-        super().__init__(": ".join(p for p in parts if p))
 
 
 @dataclass

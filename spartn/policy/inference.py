@@ -13,12 +13,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from spartn.errors import CheckpointError
 from spartn.geometry import GRIPPER_CLOSE, GRIPPER_OPEN
 from spartn.policy.model import BCPolicy, PolicyConfig
-
-
-class CheckpointError(ValueError):
-    """A file that is not a readable spartn policy checkpoint. ``str()`` is one line naming the file."""
 
 
 class Policy:
