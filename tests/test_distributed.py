@@ -58,14 +58,14 @@ def test_gpu_request_is_zero_without_cuda():
 
 def _synthetic_dataset(path, n_demos=2, size=24, n_views=6):
     """A DESIGN §3 file whose demos are approach views of the synthetic PyBullet scene."""
+    from spartn.bench.scenes import ObjectScene
     from spartn.data import CameraInfo, DatasetMeta, Demo, write_demos
     from spartn.geometry import DEFAULT_ACTION_SCALE, invert
-    from spartn.nerf.synthetic import SyntheticScene
 
     T_ee_cam = np.eye(4)
     demos = []
     for i in range(n_demos):
-        with SyntheticScene(seed=20 + i, size=size) as scene:
+        with ObjectScene(seed=20 + i, size=size) as scene:
             v = scene.demo_views(n_views)
         actions = np.zeros((n_views, 7))
         actions[:, 6] = -1.0

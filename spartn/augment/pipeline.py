@@ -21,7 +21,8 @@ point between the fingertips, but the paper's simulated benchmark (GA-DDPG) reco
 10.5 cm behind the fingertips, so its rotations swing the fingertips by up to ~|0.105 m|·α and the corrective
 labels teach centimetre-scale position corrections. ``pivot`` picks the frame ε acts in, rigidly attached to
 the end-effector: ``"ee"`` (the recorded frame), ``"cam"`` (the camera centre) or ``[x, y, z]`` (a point in the
-ee frame, ee axes; the benchmark's panda hand is :data:`spartn.sim.scene.PANDA_HAND_IN_EE` = ``[0, 0, -0.105]``). Then
+ee frame, ee axes). The benchmark supplies its own point: its ``"hand"`` is :func:`spartn.sim.scene.named_pivot`
+(:data:`spartn.sim.scene.PANDA_HAND_IN_EE` = ``[0, 0, -0.105]``), resolved by the CLI and the runner. Then
 ``ε_ee = T_ee_pivot @ ε @ T_pivot_ee`` and everything downstream (pose, label, camera) uses ``ε_ee``. The
 default stays "ee": on paper-lite the hand pivot scored lower (README, "What the ablations show").
 """
@@ -59,7 +60,7 @@ class AugmentParams:
     #: Inclusive step window ``(first, last)``; None = every step before the gripper first closes.
     steps: tuple[int, int] | None = BENCHMARK_WINDOW
     seed: int = 0
-    #: Frame ε acts in (module docstring): "ee", "cam", "hand" or [x, y, z] metres in the ee frame.
+    #: Frame ε acts in (module docstring): "ee", "cam" or [x, y, z] metres in the ee frame.
     pivot: str | tuple[float, float, float] = "ee"
 
     def __post_init__(self):
@@ -73,22 +74,19 @@ class AugmentParams:
 
 
 def resolve_pivot(pivot) -> str | tuple[float, float, float]:
-    """``"ee"`` / ``"cam"`` as they are; ``"hand"`` → the benchmark's panda hand; ``"x,y,z"`` or a 3-sequence →
-    a point in the ee frame (metres). Anything else raises ValueError naming the value."""
+    """``"ee"`` / ``"cam"`` as they are; ``"x,y,z"`` or a 3-sequence → a point in the ee frame (metres).
+    Anything else raises ValueError naming the value (a benchmark's named pivot, such as the simulator's
+    ``"hand"``, is resolved to its point by :func:`spartn.sim.scene.named_pivot` before it gets here)."""
     if isinstance(pivot, str):
         if pivot in ("ee", "cam"):
             return pivot
-        if pivot == "hand":
-            from spartn.sim.scene import PANDA_HAND_IN_EE
-
-            return PANDA_HAND_IN_EE
         pivot = pivot.split(",")
     try:
         xyz = tuple(float(v) for v in pivot)
     except (TypeError, ValueError):
         xyz = ()
     if len(xyz) != 3 or not np.all(np.isfinite(xyz)):
-        raise ValueError(f"pivot {pivot!r}: use ee, cam, hand or x,y,z (metres in the ee frame)")
+        raise ValueError(f"pivot {pivot!r}: use ee, cam or x,y,z (metres in the ee frame)")
     return xyz
 
 

@@ -53,6 +53,10 @@ def augment(
     if steps != "static":
         rng_steps = parse_range(steps)
         window = (min(rng_steps), max(rng_steps))
+    if pivot == "hand":  # the benchmark's named pivot: the simulator supplies its point
+        from spartn.sim.scene import named_pivot
+
+        pivot = named_pivot(pivot)
     try:
         params = AugmentParams(synthesizer=synth, n_aug=n_aug, alpha=alpha, beta=beta, steps=window, seed=seed,
                                pivot=pivot)

@@ -24,42 +24,9 @@ def bench_collect(
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
 ):
     """Time demonstration collection: episodes/s and render ms/frame (measured, on this machine)."""
-    import tempfile
-    import time
+    from spartn.bench.collect import bench_collect as run_bench
 
-    import numpy as np
-
-    from spartn.sim.collect import collect as run_collect
-    from spartn.sim.scene import GraspScene, SceneConfig
-
-    objs = _objects_or_fail(objects)
-    with GraspScene(SceneConfig()) as scene:
-        scene.reset(objs[0], seed)
-        scene.observe()
-        t0 = time.perf_counter()
-        for _ in range(20):
-            scene.observe()
-        obs_ms = (time.perf_counter() - t0) / 20 * 1e3
-        T = scene.ee_pose() @ scene.T_ee_cam
-        t0 = time.perf_counter()
-        for _ in range(20):
-            scene.render_wrist(T)
-        oracle_ms = (time.perf_counter() - t0) / 20 * 1e3
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        path = run_collect(objs, episodes, seed, Path(tmp) / "bench.hdf5", dart=dart, workers=workers, quiet=True)
-        wall = time.perf_counter() - t0
-        from spartn.data import load_demos
-
-        demos, _ = load_demos(path, images=False)
-    steps = sum(len(d) for d in demos)
-    result = {
-        "episodes": episodes, "workers": workers, "dart": dart, "wall_s": round(wall, 2),
-        "episodes_per_s": round(episodes / wall, 3), "steps_per_s": round(steps / wall, 1),
-        "success_rate": float(np.mean([bool(d.success) for d in demos])),
-        "observe_ms": round(obs_ms, 2), "render_wrist_ms": round(oracle_ms, 2),
-        "projected_200_demos_s": round(200 / (episodes / wall), 1),
-    }
+    result = run_bench(_objects_or_fail(objects), episodes, seed, dart=dart, workers=workers)
     if as_json:
         typer.echo(json.dumps(result))
     else:
@@ -78,7 +45,7 @@ def bench_nerf_cmd(
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ):
     """Fit time, held-out/perturbed PSNR+SSIM and batched render speed of demo fields."""
-    from spartn.nerf.audit import bench_nerf
+    from spartn.bench.nerf import bench_nerf
 
     result = bench_nerf(demos, data=data, config=_nerf_config(iters, 4, seed), device=device, threads=threads,
                         seed=seed, quiet=False)
@@ -100,7 +67,7 @@ def bench_augment(
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ):
     """Frames per second of each synthesizer (render + splice + label; NeRF fitting timed separately)."""
-    from spartn.augment.bench import bench_augment as run_bench
+    from spartn.bench.augment import bench_augment as run_bench
 
     if renderer not in ("splat", "volume"):
         raise SpartnInputError(f"--renderer {renderer!r}: expected splat or volume")
@@ -120,7 +87,7 @@ def bench_policy_cmd(
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
 ):
     """Policy latency (act on 1 CPU thread; target ≤ 10 ms for conv at 96×96) and training steps/s."""
-    from spartn.policy.bench import bench_policy
+    from spartn.bench.policy import bench_policy
 
     if encoder not in ("conv", "resnet18"):
         raise SpartnInputError(f"--encoder {encoder!r}: choose conv or resnet18")
@@ -153,7 +120,7 @@ def bench_poses_cmd(
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
 ):
     """COLMAP vs exact vs noisy calibration poses: registration, centre error, NeRF PSNR on SPARTN perturbations."""
-    from spartn.poses.report import bench_poses
+    from spartn.bench.poses import bench_poses
 
     r = bench_poses(path=data, demos=parse_range(demos), n_synthetic=synthetic, n_frames=frames, n_scan=scan,
                     noise_mm=noise_mm, noise_deg=noise_deg, nerf_steps=nerf_steps, n_perturb=perturb, seed=seed,

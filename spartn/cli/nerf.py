@@ -104,7 +104,7 @@ def audit_nerf(
     as_json: Annotated[bool, typer.Option("--json", help="Print the report as JSON.")] = False,
 ):
     """PSNR/SSIM of each field on held-out frames and at SPARTN perturbations vs the oracle; writes audit.json."""
-    from spartn.nerf.audit import audit_fields
+    from spartn.bench.nerf import audit_fields
 
     report = audit_fields(dataset, nerfs, parse_range(demos), alpha=alpha, beta=beta, psnr_floor=floor,
                           device=device)

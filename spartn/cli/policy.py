@@ -93,7 +93,7 @@ def dagger_cmd(
     quiet: Annotated[bool, typer.Option(help="No progress bars.")] = False,
 ):
     """DAgger (the paper's online baseline): roll out, relabel with the expert, aggregate, retrain."""
-    from spartn.sim.dagger import DaggerConfig, dagger
+    from spartn.eval.dagger import DaggerConfig, dagger
 
     if not data.exists():
         raise SpartnInputError(f"{data}: no such file")

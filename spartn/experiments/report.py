@@ -63,7 +63,7 @@ def action_error_table(out: Path, methods, seeds, data: Path, policy_dir) -> dic
     keyed on the checkpoint's content and the data file's name, size and mtime, so re-making a report costs
     nothing, also after the run folder was moved.
     """
-    from spartn.experiments.runner import file_digest, marked_checkpoint
+    from spartn.experiments.cache import file_digest, marked_checkpoint
     from spartn.policy import Policy
     from spartn.policy.offline import action_errors
 

@@ -20,6 +20,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from spartn.experiments.cache import file_digest, marked_checkpoint
 from spartn.experiments.config import load_profile
 
 STAGES = ("collect", "nerf", "augment", "train", "eval", "report")
@@ -89,21 +90,6 @@ class Cache:
         return info
 
 
-def marked_checkpoint(unit: Path) -> str:
-    """The checkpoint a policy folder's ``done.json`` names, as a path: markers store it relative to the folder
-    (older runs stored an absolute path, which ``unit / path`` leaves as it is)."""
-    return str(Path(unit) / json.loads((Path(unit) / "done.json").read_text())["checkpoint"])
-
-
-def file_digest(path) -> str:
-    """sha256 of a file's bytes (a checkpoint's identity in cache keys, whatever its path or mtime)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def _augment_key(aug_cfg: dict, synth: str) -> dict:
     """The augment settings that decide ``synth``'s set, for cache keys. HA ignores the pivot (its ε always
     turns about the camera centre), and the default pivot is left out, so changing the pivot redoes only the
@@ -138,7 +124,7 @@ def _train_job(job: dict) -> str:
 
 def _dagger_job(job: dict) -> str:
     """One seed's DAgger run (rounds of rollouts, expert labels, retraining), marked done when it ends."""
-    from spartn.sim.dagger import DaggerConfig, dagger
+    from spartn.eval.dagger import DaggerConfig, dagger
 
     job = dict(job)
     unit, key = job.pop("_unit"), job.pop("_key")
@@ -280,6 +266,7 @@ def run_experiment(
     # ---- augment ------------------------------------------------------------------------------------------
     def augment_stage():
         from spartn.augment import AugmentParams, augment
+        from spartn.sim.scene import named_pivot
 
         info_all, ran = {}, 0
         for synth in synths:
@@ -297,7 +284,7 @@ def run_experiment(
                 beta=float(aug_cfg["beta"]),
                 steps=tuple(aug_cfg["window"]),
                 seed=int(aug_cfg["seed"]),
-                pivot=aug_cfg.get("pivot", "ee"),
+                pivot=named_pivot(aug_cfg.get("pivot", "ee")),
             )
             s = augment(
                 demos_path,

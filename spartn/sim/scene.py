@@ -58,8 +58,15 @@ PANDA_HAND_LINK = 8
 #: The panda hand frame (GA-DDPG's end-effector, the paper's benchmark) in the EE frame: 10.5 cm behind the
 #: fingertips along the approach axis, same axes (pybullet_data's ``panda_grasptarget_hand`` joint).
 PANDA_HAND_IN_EE = (0.0, 0.0, -0.105)
+#: The benchmark's named pivots of :class:`spartn.augment.AugmentParams` (the pipeline knows only points).
+NAMED_PIVOTS = {"hand": PANDA_HAND_IN_EE}
 FINGER_OPEN = 0.04
 HOME_JOINTS = (0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785398)
+
+
+def named_pivot(pivot):
+    """``"hand"`` → :data:`PANDA_HAND_IN_EE` (the point ``AugmentParams.pivot`` takes); any other value as it is."""
+    return NAMED_PIVOTS.get(pivot, pivot) if isinstance(pivot, str) else pivot
 
 
 def _default_T_ee_cam() -> np.ndarray:

@@ -11,6 +11,9 @@ from spartn.augment.synthesizers import homography_warp
 from spartn.data import load_demos
 from spartn.geometry import decode_action, invert, make_pose, pose_from_vector
 
+#: The benchmark's panda hand in the ee frame (10.5 cm behind the fingertips, DESIGN §5 / GA-DDPG).
+HAND = (0.0, 0.0, -0.105)
+
 
 class ConstantSynth:
     """Renders a constant colour: makes the splice visible."""
@@ -47,7 +50,7 @@ def test_window_is_static_part_and_range(small_dataset):
     np.testing.assert_array_equal(augmentation_steps(demo, (2, 13)), [2, 3, 4])
 
 
-@pytest.mark.parametrize("pivot", ["ee", "hand", "cam"])
+@pytest.mark.parametrize("pivot", ["ee", HAND, "cam"])
 def test_labels_reach_the_expert_target(small_dataset, pivot):
     """T_world_eetilde @ decode(ã) == T_world_ee[k] @ decode(a_k) for every unclipped sample; gripper copied."""
     demo, meta, out, stats, params = _augment(small_dataset, ConstantSynth(), alpha=0.2, beta=0.003, pivot=pivot)
@@ -77,7 +80,7 @@ def test_labels_reach_the_expert_target(small_dataset, pivot):
 def test_pivot_point_stays_put_and_the_fingertips_swing(small_dataset):
     """ε about the panda hand (10.5 cm behind the fingertips): with β = 0 the hand origin does not move, the
     tool-centre point swings by up to ~0.105·α, and ε's rotation is the drawn one."""
-    demo, meta, out, _, _ = _augment(small_dataset, ConstantSynth(), alpha=0.2, beta=0.0, pivot="hand")
+    demo, meta, out, _, _ = _augment(small_dataset, ConstantSynth(), alpha=0.2, beta=0.0, pivot=HAND)
     k = out.extras["source_step"]
     hand = np.array([0.0, 0.0, -0.105, 1.0])
     np.testing.assert_allclose(out.T_world_ee @ hand, demo.T_world_ee[k] @ hand, atol=1e-12)
@@ -90,12 +93,13 @@ def test_pivot_point_stays_put_and_the_fingertips_swing(small_dataset):
 
 def test_pivot_values():
     from spartn.augment.pipeline import resolve_pivot
+    from spartn.sim.scene import named_pivot
 
-    assert resolve_pivot("hand") == (0.0, 0.0, -0.105)
+    assert named_pivot("hand") == HAND and named_pivot("ee") == "ee"  # the benchmark names its point
     assert resolve_pivot("0,0.01,-0.1") == (0.0, 0.01, -0.1)
     assert resolve_pivot([0, 0, 1]) == (0.0, 0.0, 1.0)
     assert AugmentParams(pivot="cam").to_attrs()["pivot"] == "cam"
-    for bad in ("wrist", "1,2", [0, 0, float("nan")]):
+    for bad in ("wrist", "hand", "1,2", [0, 0, float("nan")]):  # the pipeline itself knows no benchmark
         with pytest.raises(ValueError, match="pivot"):
             AugmentParams(pivot=bad)
 

@@ -28,9 +28,9 @@ def one_thread():
 @pytest.fixture(scope="session")
 def tiny_scene():
     """(views, oracle render function) of a 32×32 synthetic scene with 10 approach views."""
-    from spartn.nerf.synthetic import SyntheticScene
+    from spartn.bench.scenes import ObjectScene
 
-    scene = SyntheticScene(seed=3, size=32)
+    scene = ObjectScene(seed=3, size=32)
     views = scene.demo_views(10)
     yield views, scene
     scene.close()

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from spartn.nerf.audit import bench_nerf
+from spartn.bench.nerf import bench_nerf
 from spartn.sim.collect import collect
 from tests.nerf.conftest import tiny_config
 

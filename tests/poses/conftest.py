@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from spartn.bench.scenes import render_scene, synthetic_demo
 from spartn.data import DatasetMeta, write_demos
 from spartn.geometry import DEFAULT_ACTION_SCALE
-from spartn.poses.synthetic import render_scene, synthetic_demo
 
 
 @pytest.fixture(scope="session")

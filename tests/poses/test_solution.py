@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from spartn.bench.scenes import synthetic_demo
 from spartn.cli import app
 from spartn.data import DatasetError
 from spartn.geometry import pose_from_vector
 from spartn.poses import PoseError, align, camera_poses, corrupt_poses
-from spartn.poses.synthetic import synthetic_demo
 
 
 def test_calibration_is_exact_identity_frame(scene):

@@ -89,35 +89,30 @@ def collect_relabels(policy, objects, seeds, scene_config=None, start_index: int
 
     Returns (relabelled demos named ``demo_<start_index + i>``, per-episode success of the policy).
     """
-    from rich.progress import track
-
     from spartn.eval.rollout import rollout_episode
+    from spartn.progress import progress_bar
     from spartn.sim.expert import Expert
     from spartn.sim.scene import GraspScene
 
     demos, success = [], []
     scene = GraspScene(scene_config)
     try:
-        items = list(enumerate(zip(objects, seeds, strict=True)))
-        for i, (obj, s) in track(items, description="dagger rollouts", disable=quiet or not _tty()):
-            scene.reset(obj, int(s))
-            if hasattr(policy, "reset"):
-                policy.reset()
-            record = rollout_episode(scene, policy, max_steps=max_steps, expert=Expert())
-            success.append(bool(record.success))
-            demo = relabelled_demo(record, f"demo_{start_index + i}", obj.name)
-            if demo is not None:
-                demo.attrs["scene"] = scene.scene_attrs()
-                demos.append(demo)
+        with progress_bar(quiet) as bar:
+            task = bar.add_task("dagger rollouts", total=len(seeds))
+            for i, (obj, s) in enumerate(zip(objects, seeds, strict=True)):
+                scene.reset(obj, int(s))
+                if hasattr(policy, "reset"):
+                    policy.reset()
+                record = rollout_episode(scene, policy, max_steps=max_steps, expert=Expert())
+                success.append(bool(record.success))
+                demo = relabelled_demo(record, f"demo_{start_index + i}", obj.name)
+                if demo is not None:
+                    demo.attrs["scene"] = scene.scene_attrs()
+                    demos.append(demo)
+                bar.advance(task)
     finally:
         scene.close()
     return demos, success
-
-
-def _tty() -> bool:
-    import sys
-
-    return sys.stderr.isatty()
 
 
 def _scene_config(meta: DatasetMeta):

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from spartn.data import load_demos, validate
+from spartn.eval.dagger import DaggerConfig, dagger, episode_plan, relabelled_demo
 from spartn.policy import Policy
-from spartn.sim.dagger import DaggerConfig, dagger, episode_plan, relabelled_demo
 
 
 def test_relabelled_demo_pairs_visited_states_with_expert_labels():

@@ -1,10 +1,16 @@
-"""A small textured PyBullet scene seen from a wrist-like trajectory, with ground-truth camera poses.
+"""Synthetic PyBullet test scenes with ground-truth camera poses and an oracle (no ``spartn.sim`` needed).
 
-Test and benchmark fixture for the real-robot pose path (paper §3.3, App. C.2): it stands in for a robot
-demonstration when checking that COLMAP (Alg. 1 line 5) registers frames and that the scale/frame solve
-(Eq. 8–10) recovers the truth. It renders with PyBullet's CPU ``ER_TINY_RENDERER`` like the benchmark
-(DESIGN §5) and paints a constant "gripper" into the bottom of every frame, so gripper masking and mask
-estimation are exercised too. Nothing here is used by the pipeline on real data.
+Fixtures of the tests and benchmarks of the library stages, rendered with PyBullet's CPU ``ER_TINY_RENDERER``
+like the benchmark (DESIGN §5), each with a constant "gripper" painted into the bottom of every frame (the mask
+M of §3.3) and an oracle that renders the static scene (no gripper) at any pose:
+
+* :class:`SyntheticRenderer` / :func:`render_scene` — a finely textured table with textured blocks seen along a
+  wrist-like approach (+ an optional pre-demo scan, §5.1): enough texture for COLMAP (Alg. 1 line 5, App. C.2)
+  and the scale/frame solve (Eq. 8–10); :func:`synthetic_demo` wraps it as a ``Demo``.
+* :class:`ObjectScene` — the ``pybullet_data`` plane, table and a few objects along an approach, with depth
+  (the radiance-field tests, Algorithm 1 line 4).
+
+Nothing here is used by the pipeline on real data.
 """
 
 from __future__ import annotations
@@ -266,3 +272,106 @@ def synthetic_demo(scene: SyntheticScene, name: str = "demo_0"):
         scan = {"images": scene.scan_images, "T_world_ee": scene.T_world_cam_scan}
     demo = Demo(name=name, images=scene.images, T_world_ee=scene.T_world_cam, actions=actions, scan=scan)
     return demo, CameraInfo(K=scene.K, T_ee_cam=np.eye(4), height=size, width=size)
+
+
+# ---------------------------------------------------------------- objects on the pybullet_data table
+OBJECTS = ("duck_vhacd.urdf", "random_urdfs/000/000.urdf", "cube_small.urdf", "sphere_small.urdf",
+           "random_urdfs/001/001.urdf", "random_urdfs/002/002.urdf")
+
+
+def gripper_mask(H: int, W: int) -> np.ndarray:
+    """(H, W) bool: two finger blocks at the bottom of the image (1 = gripper)."""
+    m = np.zeros((H, W), bool)
+    h0, w = int(0.78 * H), max(2, W // 8)
+    m[h0:, int(0.25 * W):int(0.25 * W) + w] = True
+    m[h0:, int(0.75 * W) - w:int(0.75 * W)] = True
+    return m
+
+
+@dataclass
+class SyntheticView:
+    """Posed views of one synthetic demonstration."""
+
+    images: np.ndarray  # (N, H, W, 3) uint8, gripper painted in
+    T_world_cam: np.ndarray  # (N, 4, 4) OpenCV
+    K: np.ndarray
+    mask: np.ndarray  # (H, W) bool
+
+
+class ObjectScene:
+    """One PyBullet DIRECT connection holding a static table-top scene. Call :meth:`close` when done."""
+
+    def __init__(self, seed: int = 0, size: int = 96, fov_deg: float = 90.0, near: float = 0.035,
+                 far: float = 2.0, n_objects: int = 3):
+        import pybullet as p
+        import pybullet_data
+
+        self.p = p
+        self.cid = p.connect(p.DIRECT)
+        p.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=self.cid)
+        self.size, self.fov, self.near, self.far = size, fov_deg, near, far
+        rng = np.random.default_rng(seed)
+        p.loadURDF("plane.urdf", physicsClientId=self.cid)
+        p.loadURDF("table/table.urdf", [0.5, 0.0, 0.0], physicsClientId=self.cid)
+        self.table_top = 0.625
+        self.target = np.array([0.5 + rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), self.table_top + 0.03])
+        names = rng.choice(len(OBJECTS), size=n_objects, replace=False)
+        for j, k in enumerate(names):
+            offset = np.zeros(2) if j == 0 else rng.uniform(-0.15, 0.15, 2)
+            pos = [self.target[0] + offset[0], self.target[1] + offset[1], self.table_top + 0.03]
+            orn = p.getQuaternionFromEuler([0, 0, rng.uniform(-np.pi, np.pi)])
+            p.loadURDF(OBJECTS[k], pos, orn, globalScaling=1.0 if "random" in OBJECTS[k] else 0.6,
+                       physicsClientId=self.cid)
+        self.K = intrinsics(size, fov_deg)
+        self.rng = rng
+
+    def render(self, T_world_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Oracle views: (B, 4, 4) or (4, 4) OpenCV poses → rgb (…, H, W, 3) uint8, depth (…, H, W) float32."""
+        p = self.p
+        T = np.asarray(T_world_cam, float)
+        single = T.ndim == 2
+        proj = p.computeProjectionMatrixFOV(self.fov, 1.0, self.near, self.far)
+        rgbs, depths = [], []
+        for Ti in T.reshape(-1, 4, 4):
+            view = np.linalg.inv(Ti @ CV_TO_GL).flatten(order="F")
+            _, _, rgba, zbuf, _ = p.getCameraImage(self.size, self.size, view.tolist(), proj,
+                                                   renderer=p.ER_TINY_RENDERER, physicsClientId=self.cid)
+            rgbs.append(np.asarray(rgba, np.uint8).reshape(self.size, self.size, 4)[..., :3])
+            z = np.asarray(zbuf, np.float64).reshape(self.size, self.size)
+            depths.append((self.far * self.near / (self.far - (self.far - self.near) * z)).astype(np.float32))
+        rgb, depth = np.stack(rgbs), np.stack(depths)
+        return (rgb[0], depth[0]) if single else (rgb, depth)
+
+    def approach(self, n: int = 20, start_distance: float = 0.45, end_distance: float = 0.1) -> np.ndarray:
+        """(n, 4, 4) camera poses approaching the target along a gently curved path, looking at it."""
+        rng = self.rng
+        az, el = rng.uniform(-np.pi, np.pi), rng.uniform(0.6, 1.1)
+        s = np.linspace(0.0, 1.0, n)
+        dist = start_distance + (end_distance - start_distance) * s
+        az_path = az + 0.25 * np.sin(np.pi * s) * rng.choice([-1, 1])
+        el_path = el + 0.1 * s
+        poses = []
+        for d, a, e in zip(dist, az_path, el_path, strict=True):
+            eye = self.target + d * np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
+            poses.append(look_at(eye, self.target))
+        return np.stack(poses)
+
+    def demo_views(self, n: int = 20) -> SyntheticView:
+        """A demonstration's posed views with the gripper (a grey block) painted into the mask region."""
+        T = self.approach(n)
+        rgb, _ = self.render(T)
+        mask = gripper_mask(self.size, self.size)
+        rgb = rgb.copy()
+        rgb[:, mask] = np.array([70, 70, 75], np.uint8)
+        return SyntheticView(images=rgb, T_world_cam=T, K=self.K.copy(), mask=mask)
+
+    def close(self) -> None:
+        if self.cid is not None:
+            self.p.disconnect(self.cid)
+            self.cid = None
+
+    def __enter__(self) -> ObjectScene:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
