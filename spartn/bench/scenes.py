@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from spartn.geometry import invert, make_pose
+from spartn.sim.assets import box_mesh
 
 #: OpenCV camera axes → OpenGL camera axes (DESIGN §1).
 CV_TO_GL = np.diag([1.0, -1.0, -1.0, 1.0])
@@ -111,52 +112,34 @@ def _texture(rng: np.random.Generator, size: int = 256) -> np.ndarray:
     return (255 * img).astype(np.uint8)
 
 
-def _grid_mesh(side: float, cells: int):
-    """A flat square mesh at z = 0: (vertices, triangle indices, uvs) with ``cells``² quads."""
-    g = np.linspace(-side / 2, side / 2, cells + 1)
-    x, y = np.meshgrid(g, g, indexing="ij")
-    verts = np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], axis=1)
-    uvs = (verts[:, :2] / side + 0.5).tolist()
-    idx = []
-    for i in range(cells):
-        for j in range(cells):
-            a, b = i * (cells + 1) + j, (i + 1) * (cells + 1) + j
-            idx += [a, b, b + 1, a, b + 1, a + 1]
-    return verts.tolist(), idx, uvs
-
-
-def _box_mesh(half: np.ndarray, cells: int):
-    """A box of half extents (3,) with each face split into ``cells``² quads: (vertices, indices, uvs)."""
-    verts, idx, uvs = [], [], []
-    g = np.linspace(-1.0, 1.0, cells + 1)
-    for axis in range(3):
-        for sign in (-1.0, 1.0):
-            u_ax, v_ax = [a for a in range(3) if a != axis]
-            base = len(verts)
-            for a in g:
-                for b in g:
-                    pt = np.zeros(3)
-                    pt[axis], pt[u_ax], pt[v_ax] = sign, a, b
-                    verts.append((pt * half).tolist())
-                    uvs.append([(a + 1) / 2, (b + 1) / 2])
-            for i in range(cells):
-                for j in range(cells):
-                    q = [base + i * (cells + 1) + j, base + (i + 1) * (cells + 1) + j,
-                         base + (i + 1) * (cells + 1) + j + 1, base + i * (cells + 1) + j + 1]
-                    tri = [q[0], q[1], q[2], q[0], q[2], q[3]]
-                    # Outward winding: flip on the faces whose (u, v, n) frame is left-handed.
-                    if sign * (1 if (axis == 1) else -1) < 0:
-                        tri = [q[0], q[2], q[1], q[0], q[3], q[2]]
-                    idx += tri
-    return verts, idx, uvs
-
-
 def _view_matrix(T_world_cam: np.ndarray) -> list[float]:
     """PyBullet's column-major view matrix (OpenGL camera-from-world) from an OpenCV ``T_world_cam``."""
     return list(invert(T_world_cam @ CV_TO_GL).T.reshape(-1))
 
 
-class SyntheticRenderer:
+class _Connection:
+    """One PyBullet DIRECT connection (``self.p``, ``self.client``); :meth:`close` or leaving a ``with``
+    disconnects it."""
+
+    def __init__(self):
+        import pybullet as p
+
+        self.p = p
+        self.client = p.connect(p.DIRECT)
+
+    def close(self) -> None:
+        if self.client is not None:
+            self.p.disconnect(self.client)
+            self.client = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class SyntheticRenderer(_Connection):
     """Owns one PyBullet DIRECT connection with the textured table and blocks of ``seed``; renders any pose.
 
     >>> with SyntheticRenderer(size=96, seed=0) as r:      # doctest: +SKIP
@@ -165,19 +148,17 @@ class SyntheticRenderer:
 
     def __init__(self, size: int = 96, seed: int = 0):
         import imageio.v3 as iio
-        import pybullet as p
 
+        super().__init__()
         self.size, self.seed = size, seed
         self.rng = np.random.default_rng(seed)
-        self._p = p
-        self.client = p.connect(p.DIRECT)
-        c = self.client
+        p, c = self.p, self.client
         with tempfile.TemporaryDirectory() as tmp:
             # A finely triangulated table: TinyRenderer interpolates texture coordinates affinely in screen
             # space, so a texture on large triangles is warped non-projectively and SfM geometry goes wrong.
-            verts, idx, uvs = _grid_mesh(0.8, 48)
+            verts, idx, uvs, normals = box_mesh((0.4, 0.4, 0.0), 48, faces=((2, 1.0),))  # the top face only
             table_vis = p.createVisualShape(p.GEOM_MESH, vertices=verts, indices=idx, uvs=uvs,
-                                            normals=[[0, 0, 1]] * len(verts), physicsClientId=c)
+                                            normals=normals, physicsClientId=c)
             table = p.createMultiBody(0, -1, table_vis, basePosition=[0, 0, 0], physicsClientId=c)
             tex_path = Path(tmp) / "table.png"
             iio.imwrite(tex_path, _texture(self.rng, 1024))
@@ -185,7 +166,7 @@ class SyntheticRenderer:
                                 physicsClientId=c)
             for i in range(4):
                 half = self.rng.uniform(0.015, 0.035, 3)
-                bv, bi, bu = _box_mesh(half, 6)
+                bv, bi, bu, _ = box_mesh(half, 6, 6)
                 vis = p.createVisualShape(p.GEOM_MESH, vertices=bv, indices=bi, uvs=bu, physicsClientId=c)
                 pos = [*self.rng.uniform(-0.08, 0.08, 2), half[2]]
                 body = p.createMultiBody(0, -1, vis, basePosition=pos, physicsClientId=c)
@@ -202,21 +183,10 @@ class SyntheticRenderer:
         flat = T.reshape(-1, 4, 4)
         out = np.empty((len(flat), self.size, self.size, 3), np.uint8)
         for i, pose in enumerate(flat):
-            img = self._p.getCameraImage(self.size, self.size, _view_matrix(pose), self._proj,
-                                         renderer=self._p.ER_TINY_RENDERER, physicsClientId=self.client)[2]
+            img = self.p.getCameraImage(self.size, self.size, _view_matrix(pose), self._proj,
+                                         renderer=self.p.ER_TINY_RENDERER, physicsClientId=self.client)[2]
             out[i] = np.asarray(img, dtype=np.uint8).reshape(self.size, self.size, 4)[..., :3]
         return out.reshape(*T.shape[:-2], self.size, self.size, 3)
-
-    def close(self) -> None:
-        if self.client is not None:
-            self._p.disconnect(self.client)
-            self.client = None
-
-    def __enter__(self) -> SyntheticRenderer:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
 
 def paint_gripper(images: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -298,21 +268,20 @@ class SyntheticView:
     mask: np.ndarray  # (H, W) bool
 
 
-class ObjectScene:
+class ObjectScene(_Connection):
     """One PyBullet DIRECT connection holding a static table-top scene. Call :meth:`close` when done."""
 
     def __init__(self, seed: int = 0, size: int = 96, fov_deg: float = 90.0, near: float = 0.035,
                  far: float = 2.0, n_objects: int = 3):
-        import pybullet as p
         import pybullet_data
 
-        self.p = p
-        self.cid = p.connect(p.DIRECT)
-        p.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=self.cid)
+        super().__init__()
+        p = self.p
+        p.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=self.client)
         self.size, self.fov, self.near, self.far = size, fov_deg, near, far
         rng = np.random.default_rng(seed)
-        p.loadURDF("plane.urdf", physicsClientId=self.cid)
-        p.loadURDF("table/table.urdf", [0.5, 0.0, 0.0], physicsClientId=self.cid)
+        p.loadURDF("plane.urdf", physicsClientId=self.client)
+        p.loadURDF("table/table.urdf", [0.5, 0.0, 0.0], physicsClientId=self.client)
         self.table_top = 0.625
         self.target = np.array([0.5 + rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), self.table_top + 0.03])
         names = rng.choice(len(OBJECTS), size=n_objects, replace=False)
@@ -321,7 +290,7 @@ class ObjectScene:
             pos = [self.target[0] + offset[0], self.target[1] + offset[1], self.table_top + 0.03]
             orn = p.getQuaternionFromEuler([0, 0, rng.uniform(-np.pi, np.pi)])
             p.loadURDF(OBJECTS[k], pos, orn, globalScaling=1.0 if "random" in OBJECTS[k] else 0.6,
-                       physicsClientId=self.cid)
+                       physicsClientId=self.client)
         self.K = intrinsics(size, fov_deg)
         self.rng = rng
 
@@ -335,7 +304,7 @@ class ObjectScene:
         for Ti in T.reshape(-1, 4, 4):
             view = np.linalg.inv(Ti @ CV_TO_GL).flatten(order="F")
             _, _, rgba, zbuf, _ = p.getCameraImage(self.size, self.size, view.tolist(), proj,
-                                                   renderer=p.ER_TINY_RENDERER, physicsClientId=self.cid)
+                                                   renderer=p.ER_TINY_RENDERER, physicsClientId=self.client)
             rgbs.append(np.asarray(rgba, np.uint8).reshape(self.size, self.size, 4)[..., :3])
             z = np.asarray(zbuf, np.float64).reshape(self.size, self.size)
             depths.append((self.far * self.near / (self.far - (self.far - self.near) * z)).astype(np.float32))
@@ -364,14 +333,3 @@ class ObjectScene:
         rgb = rgb.copy()
         rgb[:, mask] = np.array([70, 70, 75], np.uint8)
         return SyntheticView(images=rgb, T_world_cam=T, K=self.K.copy(), mask=mask)
-
-    def close(self) -> None:
-        if self.cid is not None:
-            self.p.disconnect(self.cid)
-            self.cid = None
-
-    def __enter__(self) -> ObjectScene:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()

@@ -92,7 +92,11 @@ def texture_path(name: str) -> Path:
     return path
 
 
-def box_mesh(half_extents, cells_top: int, cells_side: int = 2) -> tuple[list, list, list, list]:
+#: The six faces of a box as (axis, sign), in the order :func:`box_mesh` emits them.
+BOX_FACES = tuple((axis, sign) for axis in range(3) for sign in (-1.0, 1.0))
+
+
+def box_mesh(half_extents, cells_top: int, cells_side: int = 2, faces=BOX_FACES) -> tuple[list, list, list, list]:
     """A box centred at the origin as a triangle mesh whose faces are split into quads, each face's texture
     coordinates spanning [0, 1]² (as PyBullet's ``GEOM_BOX`` maps a texture).
 
@@ -104,31 +108,31 @@ def box_mesh(half_extents, cells_top: int, cells_side: int = 2) -> tuple[list, l
         half_extents: (3,) half sizes in metres.
         cells_top: quads per side on the top (+z) and bottom faces.
         cells_side: quads per side on the four vertical faces.
+        faces: which faces, as (axis, sign) pairs (default all six; ``((2, 1.0),)`` is a flat square).
     Returns:
         (vertices (V, 3), indices (3T,), uvs (V, 2), normals (V, 3)) as lists for ``createVisualShape``.
     """
     half = np.asarray(half_extents, dtype=np.float64)
     verts, uvs, normals, idx = [], [], [], []
-    for axis in range(3):
-        for sign in (-1.0, 1.0):
-            cells = cells_top if axis == 2 else cells_side
-            u_ax, v_ax = [a for a in range(3) if a != axis]
-            if sign < 0:  # keep every face counter-clockwise seen from outside
-                u_ax, v_ax = v_ax, u_ax
-            g = np.linspace(-1.0, 1.0, cells + 1)
-            a, b = np.meshgrid(g, g, indexing="ij")
-            pts = np.zeros((a.size, 3))
-            pts[:, axis], pts[:, u_ax], pts[:, v_ax] = sign, a.ravel(), b.ravel()
-            base = len(verts)
-            verts.extend((pts * half).tolist())
-            uvs.extend(np.column_stack([(a.ravel() + 1) / 2, (b.ravel() + 1) / 2]).tolist())
-            n = np.zeros(3)
-            n[axis] = sign
-            normals.extend([n.tolist()] * a.size)
-            i, j = np.meshgrid(np.arange(cells), np.arange(cells), indexing="ij")
-            q00 = base + i.ravel() * (cells + 1) + j.ravel()
-            q10, q01, q11 = q00 + cells + 1, q00 + 1, q00 + cells + 2
-            idx.extend(np.column_stack([q00, q10, q11, q00, q11, q01]).ravel().tolist())
+    for axis, sign in faces:
+        cells = cells_top if axis == 2 else cells_side
+        u_ax, v_ax = [a for a in range(3) if a != axis]
+        if sign < 0:  # keep every face counter-clockwise seen from outside
+            u_ax, v_ax = v_ax, u_ax
+        g = np.linspace(-1.0, 1.0, cells + 1)
+        a, b = np.meshgrid(g, g, indexing="ij")
+        pts = np.zeros((a.size, 3))
+        pts[:, axis], pts[:, u_ax], pts[:, v_ax] = sign, a.ravel(), b.ravel()
+        base = len(verts)
+        verts.extend((pts * half).tolist())
+        uvs.extend(np.column_stack([(a.ravel() + 1) / 2, (b.ravel() + 1) / 2]).tolist())
+        n = np.zeros(3)
+        n[axis] = sign
+        normals.extend([n.tolist()] * a.size)
+        i, j = np.meshgrid(np.arange(cells), np.arange(cells), indexing="ij")
+        q00 = base + i.ravel() * (cells + 1) + j.ravel()
+        q10, q01, q11 = q00 + cells + 1, q00 + 1, q00 + cells + 2
+        idx.extend(np.column_stack([q00, q10, q11, q00, q11, q01]).ravel().tolist())
     return verts, idx, uvs, normals
 
 
