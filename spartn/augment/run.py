@@ -52,9 +52,9 @@ def fit_and_augment(demo, meta, synth, params: AugmentParams) -> tuple:
     state = synth.fit(demo, meta.camera, meta.gripper_mask)
     labeler = label_state = None
     if params.label == "expert":  # simulator only, like the oracle synthesizer
-        from spartn.sim.labels import ExpertLabeler
+        from spartn.augment.synthesizers import expert_labeler
 
-        labeler = ExpertLabeler()
+        labeler = expert_labeler()
         label_state = labeler.fit(demo)
     t1 = time.perf_counter()
     try:

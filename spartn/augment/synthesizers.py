@@ -241,6 +241,14 @@ class OracleSynthesizer:
         return np.asarray(rgb).reshape(-1, *rgb.shape[-3:])
 
 
+def expert_labeler():
+    """The ``expert`` label rule's labeler (simulation only, like the oracle): the scripted expert re-plans at each
+    perturbed pose (:class:`spartn.sim.labels.ExpertLabeler`)."""
+    from spartn.sim.labels import ExpertLabeler
+
+    return ExpertLabeler()
+
+
 SYNTHESIZERS = {"nerf": NerfSynthesizer, "homography": HomographySynthesizer, "oracle": OracleSynthesizer}
 
 
