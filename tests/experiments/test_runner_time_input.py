@@ -8,7 +8,7 @@ import spartn.distributed
 from spartn.experiments import load_profile, run_experiment
 from spartn.experiments.runner import Cache
 from spartn.policy import TrainConfig
-from spartn.sim.dagger import DaggerConfig
+from spartn.eval.dagger import DaggerConfig
 
 
 class _Stop(Exception):

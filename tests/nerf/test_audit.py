@@ -64,7 +64,7 @@ def test_low_psnr_flag_follows_an_independently_computed_psnr(tmp_path):
     gripper mask, and the floor is put just above and just below it."""
     from spartn.data import load_demos
     from spartn.nerf import Field, fit_many, render
-    from spartn.nerf.audit import audit_fields
+    from spartn.bench.nerf import audit_fields
     from tests.nerf.conftest import tiny_config
     from tests.test_distributed import _synthetic_dataset
 

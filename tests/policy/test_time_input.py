@@ -19,7 +19,7 @@ from spartn.policy import BCPolicy, Policy, PolicyConfig, TrainConfig, train
 from spartn.policy.data import MixedSampler, demo_steps, load_training_data
 from spartn.policy.model import remaining_time
 from spartn.policy.offline import action_errors
-from spartn.sim.dagger import relabelled_demo
+from spartn.eval.dagger import relabelled_demo
 from tests.policy.synthetic import SIZE, SMALL_NET, camera, stripes
 
 runner = CliRunner()
