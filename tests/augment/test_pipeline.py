@@ -100,7 +100,7 @@ def test_labels_reach_the_expert_target(small_dataset, pivot):
         assert np.all(np.abs(out.extras["perturbation"][:, :3]) <= 0.003)
 
 
-@pytest.mark.parametrize("pivot", ["ee", "hand"])
+@pytest.mark.parametrize("pivot", ["ee", HAND])
 def test_render_pose_is_the_perturbed_camera(small_dataset, pivot):
     """DESIGN §2 / Alg. 1 line 15: the synthesizer renders at T_world_camtilde = T_world_ee[k] @ ε @ T_ee_cam, and
     the rendered image (outside the gripper mask) is what it returned for that pose."""
@@ -311,5 +311,5 @@ def test_params_attrs():
     a = AugmentParams(synthesizer="nerf", n_aug=4, alpha=0.1, beta=0.002, steps=(5, 13), seed=3).to_attrs()
     assert a == {"synthesizer": "nerf", "n_aug": 4, "alpha": 0.1, "beta": 0.002, "steps": [5, 13], "seed": 3,
                  "pivot": "ee", "label": "paper", "label_k": 3, "noise_auto": ""}
-    b = AugmentParams(steps=None, pivot="hand").to_attrs()
+    b = AugmentParams(steps=None, pivot=HAND).to_attrs()
     assert b["steps"] == "static" and b["pivot"] == [0.0, 0.0, -0.105] and isinstance(b["pivot"], list)

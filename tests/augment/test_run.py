@@ -54,7 +54,7 @@ def test_colmap_poses_train_and_render_in_the_colmap_frame(tmp_path, small_datas
 
     path, _, meta = small_dataset
     G = make_pose(pose_from_vector(np.array([0.0, 0.0, 0.0, 0.3, -0.2, 0.5]))[:3, :3], [0.4, -1.0, 2.0])
-    seen = {"fit": [], "render": []}
+    seen = {"fit": [], "render": [], "saved": []}
 
     def camera_poses(demo, camera, gripper_mask, method="calibration", fallback=None, **kw):
         assert method == "colmap"
@@ -65,6 +65,10 @@ def test_colmap_poses_train_and_render_in_the_colmap_frame(tmp_path, small_datas
 
     class FakeField:
         info: dict = {}
+        input_hash = "colmap-posed"
+
+        def save(self, path):  # `--nerfs DIR` is read and written: the COLMAP-posed field is kept there
+            seen["saved"].append(path)
 
     def fit_demo(demo, camera, gripper_mask, config=None, poses=None, **kw):
         seen["fit"].append(poses)

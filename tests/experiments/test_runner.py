@@ -138,7 +138,7 @@ def _fake_stages(monkeypatch, calls: list):
     import spartn.policy
     import spartn.sim.collect
 
-    def collect(objects, episodes, seed, out, dart=False, workers=1, image_size=96, quiet=False):
+    def collect(objects, episodes, seed, out, dart=False, workers=1, image_size=96, quiet=False, expert="deadline"):
         calls.append(("collect", Path(out).name))
         Path(out).parent.mkdir(parents=True, exist_ok=True)
         Path(out).write_text(_json.dumps([objects, episodes, seed, dart, image_size]))

@@ -5,10 +5,10 @@ from __future__ import annotations
 import pytest
 
 import spartn.distributed
+from spartn.eval.dagger import DaggerConfig
 from spartn.experiments import load_profile, run_experiment
 from spartn.experiments.runner import Cache
 from spartn.policy import TrainConfig
-from spartn.eval.dagger import DaggerConfig
 
 
 class _Stop(Exception):

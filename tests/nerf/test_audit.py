@@ -62,9 +62,9 @@ def test_low_psnr_flag_follows_an_independently_computed_psnr(tmp_path):
     """audit_fields flags a field whose held-out PSNR (no oracle here) is below the floor. The PSNR is recomputed
     here from the field's own renders of its held-out frames, 10·log10(1 / MSE) over the pixels outside the
     gripper mask, and the floor is put just above and just below it."""
+    from spartn.bench.nerf import audit_fields
     from spartn.data import load_demos
     from spartn.nerf import Field, fit_many, render
-    from spartn.bench.nerf import audit_fields
     from tests.nerf.conftest import tiny_config
     from tests.test_distributed import _synthetic_dataset
 

@@ -13,13 +13,13 @@ from typer.testing import CliRunner
 
 from spartn.cli import app
 from spartn.data import DatasetMeta, Demo, load_demos, write_demos
+from spartn.eval.dagger import relabelled_demo
 from spartn.eval.rollout import rollout_episode
 from spartn.geometry import DEFAULT_ACTION_SCALE
 from spartn.policy import BCPolicy, Policy, PolicyConfig, TrainConfig, train
 from spartn.policy.data import MixedSampler, demo_steps, load_training_data
 from spartn.policy.model import remaining_time
 from spartn.policy.offline import action_errors
-from spartn.eval.dagger import relabelled_demo
 from tests.policy.synthetic import SIZE, SMALL_NET, camera, stripes
 
 runner = CliRunner()
