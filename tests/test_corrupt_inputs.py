@@ -76,8 +76,6 @@ def test_augment_a_corrupt_dataset(tmp_path, monkeypatch, capsys, corrupt, case)
     assert not out.exists() and not (tmp_path / "aug.hdf5.parts").exists()
 
 
-@pytest.mark.xfail(strict=True, reason="issue 24: a corrupt cached field is a traceback today; the artefact-checks "
-                                       "branch makes field loading raise a one-line error (drop this mark then)")
 def test_augment_with_a_corrupt_cached_field(tmp_path, monkeypatch, capsys, small_dataset):
     good, _, _ = small_dataset
     nerfs = tmp_path / "nerfs"

@@ -143,7 +143,10 @@ def check_fields(dataset_path, names, out_dir, config: FieldConfig | None = None
         path = field_path(out_dir, name)
         header = read_field_header(path) if path.exists() else None
         if header is None:
-            plan[name] = "fit"
+            if path.exists() and not refit:  # never overwrite a file we cannot read without being asked
+                raise StaleArtefactError(f"field {path} exists but is not a readable spartn field (corrupt or "
+                                         "partly written)")
+            plan[name] = "refit" if path.exists() else "fit"
             continue
         (demo,), _ = load_demos(dataset_path, [name], check=False)
         status, detail = field_match(header, demo, meta.camera, meta.gripper_mask, config, steps,
