@@ -25,8 +25,8 @@ def test_bundled_profiles_load_and_name_known_methods(name):
 def test_every_profile_says_whether_the_time_input_is_on(name):
     train = load_profile(name)["train"]
     assert isinstance(train["time_input"], bool) and train["horizon"] == 20
-    if name in ("quick", "paper-lite"):
-        assert train["time_input"] is False  # off until measured on the new benchmark (issue 16)
+    # paper-lite and its kin run as GA-DDPG does (use_time), as the gate probe did; quick stays RGB only
+    assert train["time_input"] is (name != "quick")
     assert load_profile(name, ["train.time_input=true"])["train"]["time_input"] is True
 
 
