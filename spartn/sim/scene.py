@@ -317,16 +317,19 @@ class GraspScene:
         Rejection-sampled (same generator, so still deterministic) until the IK reaches it within tolerance.
         """
         if self.config.start_sampler == "legacy":
-            return self._sample_ee_pose_legacy(rng)
+            return self._first_reachable(self._legacy_starts(rng))
         if self.config.start_sampler != "gaddpg":
             raise ValueError(f"unknown start_sampler {self.config.start_sampler!r}: gaddpg | legacy")
+        return self._first_reachable(self._gaddpg_starts(rng))
+
+    def _gaddpg_starts(self, rng: np.random.Generator):
+        """Candidate start poses of GA-DDPG's ``_sample_ef`` (``start_sampler="gaddpg"``), drawn lazily from rng."""
         cfg = self.config
         center = self._T_world_obj0[:3, 3]
         base = np.asarray(ROBOT_BASE)
         to_robot = np.arctan2(base[1] - center[1], base[0] - center[0])
         lo = np.array([b[0] for b in cfg.ee_box]) + np.array([base[0], base[1], TABLE_TOP_Z])
         hi = np.array([b[1] for b in cfg.ee_box]) + np.array([base[0], base[1], TABLE_TOP_Z])
-        best, best_err = None, np.inf
         for _ in range(60):
             polar = rng.uniform(0.0, np.deg2rad(cfg.ee_polar_deg))
             azim = to_robot + np.deg2rad(rng.uniform(-cfg.ee_azimuth_deg, cfg.ee_azimuth_deg))
@@ -334,23 +337,14 @@ class GraspScene:
             jitter = rng.uniform(-cfg.ee_jitter, cfg.ee_jitter, 3)
             d = np.array([np.sin(polar) * np.cos(azim), np.sin(polar) * np.sin(azim), np.cos(polar)])
             p = np.clip(center + r * d + jitter, lo, hi)
-            if np.linalg.norm(p - center) < 0.12:
-                continue
-            T = look_at_pose(p, center)
-            err = self.set_ee_pose(T)
-            if err[0] < IK_TOLERANCE_POS and err[1] < IK_TOLERANCE_ROT:
-                return self.ee_pose()
-            if err[0] + 0.1 * err[1] < best_err:
-                best, best_err = T, err[0] + 0.1 * err[1]
-        self.set_ee_pose(best)
-        return self.ee_pose()
+            if np.linalg.norm(p - center) >= 0.12:
+                yield look_at_pose(p, center)
 
-    def _sample_ee_pose_legacy(self, rng: np.random.Generator) -> np.ndarray:
-        """The start sampler of datasets collected before the GA-DDPG distribution (``start_sampler="legacy"``)."""
+    def _legacy_starts(self, rng: np.random.Generator):
+        """Candidate start poses of datasets collected before the GA-DDPG distribution (``start_sampler="legacy"``)."""
         cfg = self.config
         center = self._T_world_obj0[:3, 3]
         to_robot = np.arctan2(ROBOT_BASE[1] - center[1], ROBOT_BASE[0] - center[0])
-        best, best_err = None, np.inf
         for _ in range(60):
             r = rng.uniform(*cfg.ee_radius)
             elev = np.deg2rad(rng.uniform(*cfg.ee_elevation_deg))
@@ -358,9 +352,14 @@ class GraspScene:
             roll = rng.uniform(-np.pi / 4, np.pi / 4)
             d = np.array([np.cos(elev) * np.cos(azim), np.cos(elev) * np.sin(azim), np.sin(elev)])
             p = center + r * d
-            if np.hypot(p[0] - ROBOT_BASE[0], p[1] - ROBOT_BASE[1]) < 0.3 or p[2] > 0.75:
-                continue
-            T = look_at_pose(p, center, roll)
+            if not (np.hypot(p[0] - ROBOT_BASE[0], p[1] - ROBOT_BASE[1]) < 0.3 or p[2] > 0.75):
+                yield look_at_pose(p, center, roll)
+
+    def _first_reachable(self, poses) -> np.ndarray:
+        """Teleport to the first of ``poses`` the IK reaches within tolerance (else the one it got closest to) and
+        return ``T_world_ee``. Candidates are drawn one at a time, so the generator's draws stop where it does."""
+        best, best_err = None, np.inf
+        for T in poses:
             err = self.set_ee_pose(T)
             if err[0] < IK_TOLERANCE_POS and err[1] < IK_TOLERANCE_ROT:
                 return self.ee_pose()
