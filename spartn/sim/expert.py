@@ -53,6 +53,23 @@ def step_towards(T_ee_target: np.ndarray, max_pos: float = MAX_STEP_POS, max_rot
     return make_pose(Rotation.from_rotvec(rotvec / n).as_matrix(), t / n)
 
 
+def lowest_gripper_z(Tw: np.ndarray, standoff: float = STANDOFF) -> np.ndarray:
+    """(G,) the lowest world z of the hand + finger box model over each grasp ``Tw`` (G, 4, 4) and its pre-grasp
+    ``standoff`` back along the approach axis: the table-clearance test of both experts."""
+    corners = gripper_corners()
+    Tpre = Tw @ make_pose(np.eye(3), np.array([0.0, 0.0, -standoff]))
+    return np.minimum(
+        np.min(np.einsum("gij,kj->gki", Tw[:, :3, :3], corners)[..., 2], axis=1) + Tw[:, 2, 3],
+        np.min(np.einsum("gij,kj->gki", Tpre[:, :3, :3], corners)[..., 2], axis=1) + Tpre[:, 2, 3])
+
+
+def grasp_in_world(scene, T_obj_grasp: np.ndarray) -> tuple[np.ndarray, bool]:
+    """(``T_world_grasp``, whether the EE is at it within ``AT_GRASP_POS`` / ``AT_GRASP_ROT``)."""
+    T_world_grasp = scene.object_pose() @ T_obj_grasp
+    pos_err, rot_err = pose_error(scene.ee_pose(), T_world_grasp)
+    return T_world_grasp, pos_err < AT_GRASP_POS and rot_err < AT_GRASP_ROT
+
+
 def flat_grasps(scene, T_world_obj: np.ndarray, n_dirs: int = 18) -> np.ndarray:
     """Fallback top-down grasps for objects too flat for antipodal pairs that clear the table.
 
@@ -117,14 +134,11 @@ class StepCappedExpert:
         T_world_ee = scene.ee_pose()
         Tw = T_world_obj @ G
         approach_down = Tw[:, 2, 2]  # world z of the approach axis
-        corners = gripper_corners()
-        back = make_pose(np.eye(3), np.array([0.0, 0.0, -self.standoff]))
-        zmin_grasp = np.min(np.einsum("gij,kj->gki", Tw[:, :3, :3], corners)[..., 2], axis=1) + Tw[:, 2, 3]
-        Tpre = Tw @ back
-        zmin_pre = np.min(np.einsum("gij,kj->gki", Tpre[:, :3, :3], corners)[..., 2], axis=1) + Tpre[:, 2, 3]
-        feasible = (approach_down < -0.2) & (np.minimum(zmin_grasp, zmin_pre) > TABLE_TOP_Z + TABLE_CLEARANCE)
+        Tpre = Tw @ make_pose(np.eye(3), np.array([0.0, 0.0, -self.standoff]))
+        clears = lowest_gripper_z(Tw, self.standoff) > TABLE_TOP_Z + TABLE_CLEARANCE
+        feasible = (approach_down < -0.2) & clears
         if not feasible.any():
-            feasible = np.minimum(zmin_grasp, zmin_pre) > TABLE_TOP_Z + TABLE_CLEARANCE
+            feasible = clears
         if not feasible.any():  # a flat object: no antipodal pair clears the table; pinch it from above
             G = flat_grasps(scene, T_world_obj)
             depth = np.full(len(G), 0.0)
@@ -183,11 +197,10 @@ class StepCappedExpert:
         T_obj_grasp = self._plan(scene)
         if T_obj_grasp is None:
             return None, False
-        T_world_grasp = scene.object_pose() @ T_obj_grasp
-        T_world_ee = scene.ee_pose()
-        pos_err, rot_err = pose_error(T_world_ee, T_world_grasp)
-        if pos_err < AT_GRASP_POS and rot_err < AT_GRASP_ROT:
+        T_world_grasp, arrived = grasp_in_world(scene, T_obj_grasp)
+        if arrived:
             return T_world_grasp, True
+        T_world_ee = scene.ee_pose()
         T_grasp_ee = invert(T_world_grasp) @ T_world_ee
         lateral = np.linalg.norm(T_grasp_ee[:2, 3])
         along = T_grasp_ee[2, 3]
@@ -294,14 +307,7 @@ class Expert:
         if len(G):
             G = np.concatenate([G, G @ _rz(np.pi)])  # the Panda's fingers are symmetric
             depth = np.concatenate([depth, depth])
-            Tw = T_world_obj @ G
-            corners = gripper_corners()
-            back = make_pose(np.eye(3), np.array([0.0, 0.0, -self.standoff]))
-            Tpre = Tw @ back
-            zmin = np.minimum(
-                np.min(np.einsum("gij,kj->gki", Tw[:, :3, :3], corners)[..., 2], axis=1) + Tw[:, 2, 3],
-                np.min(np.einsum("gij,kj->gki", Tpre[:, :3, :3], corners)[..., 2], axis=1) + Tpre[:, 2, 3])
-            keep = zmin > TABLE_TOP_Z + TABLE_CLEARANCE
+            keep = lowest_gripper_z(T_world_obj @ G, self.standoff) > TABLE_TOP_Z + TABLE_CLEARANCE
             G, depth = G[keep], depth[keep]
         if len(G) == 0:  # a flat object: no antipodal pair clears the table; pinch it from above
             G = flat_grasps(scene, T_world_obj)
@@ -328,15 +334,14 @@ class Expert:
         if not ok.any():
             ok = np.ones(len(G), bool)
         idx = np.flatnonzero(ok)
-        T_pre = Tw[idx] @ make_pose(np.eye(3), np.array([0.0, 0.0, -self.standoff]))
-        dist = np.linalg.norm(T_pre[:, :3, 3] - T_world_ee[:3, 3], axis=1)
+        T_pre = Tw @ make_pose(np.eye(3), np.array([0.0, 0.0, -self.standoff]))
+        dist = np.linalg.norm(T_pre[idx, :3, 3] - T_world_ee[:3, 3], axis=1)
         proxy = angle[idx] + dist / 0.1  # 10 cm of travel ~ 1 rad of wrist rotation in joint space
         order = idx[np.argsort(proxy, kind="stable")][: self.check_ik]
         q_now = scene.joint_positions()
         best, best_cost = None, np.inf
         for i in order:
-            T_pre_i = Tw[i] @ make_pose(np.eye(3), np.array([0.0, 0.0, -self.standoff]))
-            q = scene.ik_solution(T_pre_i)
+            q = scene.ik_solution(T_pre[i])
             if q is None or not scene.ik_reachable(Tw[i]):
                 continue
             cost = float(np.linalg.norm(JOINT_WEIGHTS * (q - q_now))) + DEPTH_COST * (0.02 - depth[i])
@@ -368,12 +373,10 @@ class Expert:
         T_obj_grasp = self._plan(scene)
         if T_obj_grasp is None:
             return None, True
-        T_world_grasp = scene.object_pose() @ T_obj_grasp
-        T_world_ee = scene.ee_pose()
-        pos_err, rot_err = pose_error(T_world_ee, T_world_grasp)
-        if (pos_err < AT_GRASP_POS and rot_err < AT_GRASP_ROT) or scene.num_steps >= self.horizon + OVERTIME:
+        T_world_grasp, arrived = grasp_in_world(scene, T_obj_grasp)
+        if arrived or scene.num_steps >= self.horizon + OVERTIME:
             return T_world_grasp, True
-        return deadline_step(T_world_ee, T_world_grasp, self.remaining(scene), self.standoff,
+        return deadline_step(scene.ee_pose(), T_world_grasp, self.remaining(scene), self.standoff,
                              self.approach_steps), False
 
     def act(self, scene) -> np.ndarray:
