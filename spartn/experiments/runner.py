@@ -130,7 +130,12 @@ RECIPE_KEYS = ("ema", "lr_schedule")
 
 
 def _recipe(tr: dict) -> dict:
-    return {k: tr[k] for k in RECIPE_KEYS if k in tr}
+    """The optional training settings a BC or DAgger job gets: the recipe keys the profile sets, and the
+    remaining-time input only when it is on (a profile with it off keys like a run made before it existed)."""
+    out = {k: tr[k] for k in RECIPE_KEYS if k in tr}
+    if tr.get("time_input"):
+        out.update(time_input=True, horizon=int(tr.get("horizon", 20)))
+    return out
 
 
 def trials_per_object(ev: dict, n_objects: int) -> int:
@@ -211,8 +216,7 @@ def run_experiment(
     exp, col, aug_cfg, tr, ev = (config[k] for k in ("experiment", "collect", "augment", "train", "eval"))
     # The remaining-time input joins the policy jobs (and so their cache keys) only when on: runs made before the
     # option existed, or with it off, keep their caches.
-    time_input = {"time_input": True, "horizon": int(tr.get("horizon", 20))} if tr.get("time_input") else {}
-    if not time_input:
+    if not tr.get("time_input"):
         tr = {k: v for k, v in tr.items() if k not in ("time_input", "horizon")}
     workers = workers or int(exp.get("workers", 1))
     methods = [parse_method(m) for m in config["methods"]["run"]]
@@ -307,6 +311,7 @@ def run_experiment(
         from spartn.sim.scene import named_pivot
 
         info_all, ran = {}, 0
+        noise = None  # (α, β, record): resolved from the demos once, and only if some set must be made
         for synth in synths:
             unit = out / "augment" / synth
             key = _augment_unit_key(col, config.get("nerf", {}), aug_cfg, synth)
@@ -317,10 +322,12 @@ def run_experiment(
                 info_all[synth] = info
                 continue
             _log(quiet, f"augment: {synth}, N_aug={aug_cfg['n_aug']}")
-            from spartn.augment.noise import resolve_noise
+            if noise is None:
+                from spartn.augment.noise import resolve_noise
 
-            alpha, beta, noise_record = resolve_noise(demos_path, aug_cfg["alpha"], aug_cfg["beta"],
-                                                      float(aug_cfg.get("noise_multiple", 1.0)))
+                noise = resolve_noise(demos_path, aug_cfg["alpha"], aug_cfg["beta"],
+                                      float(aug_cfg.get("noise_multiple", 1.0)))
+            alpha, beta, noise_record = noise
             params = AugmentParams(
                 synthesizer=synth,
                 n_aug=int(aug_cfg["n_aug"]),
@@ -380,7 +387,6 @@ def run_experiment(
                     "image_aug": m.image_aug,
                     "quiet": True,
                     **_recipe(tr),
-                    **time_input,
                 }
                 aug_key = _augment_key(aug_cfg, m.synthesizer) if aug else None
                 paths = {k: os.path.relpath(job[k], out) if job[k] else None for k in ("data", "aug", "out")}
@@ -432,7 +438,6 @@ def run_experiment(
             "init_policy": init,
             "quiet": True,
             **_recipe(tr),
-            **time_input,
         }
 
     timed("train", train_stage)
@@ -445,9 +450,9 @@ def run_experiment(
         for set_name in ev["sets"]:
             limit = int(ev.get("max_objects", 0))
             # A limited set is the first `limit` objects (fixed order): every method sees the same ones.
-            objects = set_name if not limit else resolve_objects(set_name)[:limit]
-            n_objects = len(resolve_objects(set_name))
-            trials = trials_per_object(ev, min(n_objects, limit) if limit else n_objects)
+            set_objects = resolve_objects(set_name)[:limit] if limit else resolve_objects(set_name)
+            objects = set_objects if limit else set_name
+            trials = trials_per_object(ev, len(set_objects))
             for m in methods:
                 for seed in seeds:
                     unit = out / "eval" / m.name / f"seed_{seed}" / set_name
