@@ -8,18 +8,7 @@ import sys
 
 import pytest
 
-from spartn.cli import main
-
-
-def _main(monkeypatch, capsys, *args) -> tuple[int, str, str]:
-    monkeypatch.setattr(sys, "argv", ["spartn", *args])
-    code = 0
-    try:
-        main()
-    except SystemExit as exit_:
-        code = exit_.code or 0
-    out, err = capsys.readouterr()
-    return code, out, err
+from tests.cli_run import run_main as _main
 
 
 @pytest.mark.parametrize("args, expected", [

@@ -5,11 +5,10 @@ from __future__ import annotations
 
 import os
 import shutil
-import sys
 
 import pytest
 
-from spartn.cli import main
+from tests.cli_run import run_main
 
 
 def _truncate(p):
@@ -36,10 +35,8 @@ def corrupt(tmp_path, small_dataset):
 
 
 def _cli(monkeypatch, capsys, *args) -> tuple[int, list[str]]:
-    monkeypatch.setattr(sys, "argv", ["spartn", *map(str, args)])
-    with pytest.raises(SystemExit) as exit_:
-        main()
-    return exit_.value.code, capsys.readouterr().err.strip().splitlines()
+    code, _, err = run_main(monkeypatch, capsys, *args)
+    return code, err.strip().splitlines()
 
 
 def _one_line_exit_2(code, lines, path):

@@ -8,18 +8,18 @@ written); an augmented set given as the source; a shard made from a field that h
 from __future__ import annotations
 
 import json
-import sys
 
 import h5py
 import pytest
 from typer.testing import CliRunner
 
 from spartn.augment import AugmentParams, augment
-from spartn.cli import app, main
+from spartn.cli import app
 from spartn.data import DatasetError, StaleArtefactError, load_demos
 from spartn.nerf import FieldConfig, fit_many
 from spartn.nerf.demo import field_match
 from spartn.nerf.field import read_field_header
+from tests.cli_run import run_main
 from tests.nerf.test_field_check import micro_config, write_set
 
 PARAMS = AugmentParams(synthesizer="nerf", n_aug=1, steps=None, seed=0)
@@ -27,17 +27,6 @@ PARAMS = AugmentParams(synthesizer="nerf", n_aug=1, steps=None, seed=0)
 
 def nerf_kwargs(nerf_dir, **kw):
     return {"nerf_dir": nerf_dir, "renderer": "volume", "config": micro_config(), **kw}
-
-
-def run_main(monkeypatch, capsys, *args) -> tuple[int, str, str]:
-    monkeypatch.setattr(sys, "argv", ["spartn", *map(str, args)])
-    code = 0
-    try:
-        main()
-    except SystemExit as exit_:
-        code = exit_.code or 0
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 @pytest.fixture

@@ -3,21 +3,17 @@ either one swapped is one line naming the file, exit 2, and no run folder."""
 
 from __future__ import annotations
 
-import sys
-
 import pytest
 
-from spartn.cli import main
 from spartn.data import DatasetError
 from spartn.policy import TrainConfig, train
+from tests.cli_run import run_main
 from tests.policy.synthetic import write_synthetic
 
 
 def _main(monkeypatch, capsys, *args) -> tuple[int, str]:
-    monkeypatch.setattr(sys, "argv", ["spartn", *map(str, args)])
-    with pytest.raises(SystemExit) as exit_:
-        main()
-    return exit_.value.code, capsys.readouterr().err
+    code, _, err = run_main(monkeypatch, capsys, *args)
+    return code, err
 
 
 def test_original_demonstrations_are_not_an_augmented_set(tmp_path, demos_file, monkeypatch, capsys):
