@@ -487,10 +487,7 @@ class GraspScene:
 
     def ik_reachable(self, T_world_ee: np.ndarray, slack: float = 2.0) -> bool:
         """Whether IK reaches ``T_world_ee`` within ``slack`` × tolerance; the arm is left where it was."""
-        q = self._joints()
-        err = self.set_ee_pose(T_world_ee)
-        self._set_joints(q)
-        return err[0] < slack * IK_TOLERANCE_POS and err[1] < slack * IK_TOLERANCE_ROT
+        return self.ik_solution(T_world_ee, slack) is not None
 
     def scene_attrs(self) -> dict:
         """JSON-able record of the static scene (stored as ``Demo.attrs["scene"]``): enough to rebuild it."""
