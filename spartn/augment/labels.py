@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from spartn.geometry import invert
+from spartn.geometry import corrective_action, invert
 
 LABEL_RULES = ("paper", "future", "deadline")
 
@@ -39,8 +39,9 @@ def scale_pose(T: np.ndarray, s) -> np.ndarray:
 
 
 def paper_label(eps: np.ndarray, T_ee_eedes: np.ndarray) -> np.ndarray:
-    """Eq. 6: ``ε⁻¹ @ a_k``. eps (n, 4, 4), T_ee_eedes (4, 4) or (n, 4, 4) → (n, 4, 4)."""
-    return invert(np.asarray(eps, dtype=np.float64)) @ np.asarray(T_ee_eedes, dtype=np.float64)
+    """Eq. 6: ``ε⁻¹ @ a_k`` (:func:`spartn.geometry.corrective_action`). eps (n, 4, 4), T_ee_eedes (4, 4) or
+    (n, 4, 4) → (n, 4, 4)."""
+    return corrective_action(eps, T_ee_eedes)
 
 
 def future_label(eps: np.ndarray, T_world_ee_k: np.ndarray, T_world_ee_future: np.ndarray) -> np.ndarray:
@@ -52,7 +53,7 @@ def deadline_label(eps: np.ndarray, T_ee_eedes: np.ndarray, remaining) -> np.nda
     """``ε⁻¹ @ a_k @ ε^{1 − 1/r}`` (n, 4, 4), r = ``remaining`` ≥ 1 steps to the demo's grasp (scalar or (n,))."""
     eps = np.asarray(eps, dtype=np.float64).reshape(-1, 4, 4)
     r = np.maximum(np.asarray(remaining, dtype=np.float64), 1.0)
-    return invert(eps) @ np.asarray(T_ee_eedes, dtype=np.float64) @ scale_pose(eps, 1.0 - 1.0 / r)
+    return corrective_action(eps, T_ee_eedes) @ scale_pose(eps, 1.0 - 1.0 / r)
 
 
 def label_at_step(rule: str, eps: np.ndarray, T_world_ee: np.ndarray, T_ee_eedes: np.ndarray, k: int,

@@ -65,7 +65,8 @@ class AugmentParams:
     seed: int = 0
     #: Frame ε acts in (module docstring): "ee", "cam" or [x, y, z] metres in the ee frame.
     pivot: str | tuple[float, float, float] = "ee"
-    #: Corrective label rule (:mod:`spartn.augment.labels`): "paper" (Eq. 6), "future" or "deadline".
+    #: Corrective label rule (:mod:`spartn.augment.labels`): "paper" (Eq. 6), "future", "deadline", or "expert"
+    #: (simulator demos only: :mod:`spartn.sim.labels`).
     label: str = "paper"
     #: ``future``'s K: the demo pose K steps ahead.
     label_k: int = 3
