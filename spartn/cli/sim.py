@@ -33,7 +33,8 @@ def collect(
     image_size: Annotated[int, typer.Option(min=16, max=512, help="Square image side in pixels.")] = 96,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
     expert: Annotated[str, typer.Option(
-        help="deadline (GA-DDPG's 20-step planner) | capped (the earlier per-step-capped expert).")] = "deadline",
+        help="deadline (GA-DDPG's 20-step planner) | deadline-sticky (the same, its grasp kept while on the plan)"
+             " | capped (the earlier per-step-capped expert).")] = "deadline",
     keep_shards: Annotated[bool, typer.Option(
         "--keep-shards", help="Keep OUT.parts/ (one shard per episode) after the merge; by default it is removed. "
                               "A killed run resumes from them either way.")] = False,

@@ -47,6 +47,9 @@ class DaggerConfig:
     #: the remaining-time input of every policy this run trains (:class:`spartn.policy.TrainConfig`).
     time_input: bool = False
     horizon: int = 20
+    #: the expert that relabels the visited states (:data:`spartn.sim.expert.EXPERTS`); None: the one that collected
+    #: ``data`` (its ``expert`` attribute), else ``"deadline"``.
+    expert: str | None = None
     #: start from this BC checkpoint instead of training round 0.
     init_policy: str | Path | None = None
     #: torch device of every (re)training (:class:`spartn.policy.TrainConfig`); rollouts run the policy on the CPU,
@@ -96,14 +99,15 @@ def relabelled_demo(record, name: str, object_name: str | None = None) -> Demo |
 
 
 def collect_relabels(policy, objects, seeds, scene_config=None, start_index: int = 0, max_steps: int = 40,
-                     quiet: bool = True) -> tuple[list[Demo], list[bool]]:
-    """Roll ``policy`` out once per (object, seed) pair and relabel every visited state with the expert.
+                     quiet: bool = True, expert: str = "deadline") -> tuple[list[Demo], list[bool]]:
+    """Roll ``policy`` out once per (object, seed) pair and relabel every visited state with ``expert`` (a name in
+    :data:`spartn.sim.expert.EXPERTS`).
 
     Returns (relabelled demos named ``demo_<start_index + i>``, per-episode success of the policy).
     """
     from spartn.eval.rollout import rollout_episode
     from spartn.progress import progress_bar
-    from spartn.sim.expert import Expert
+    from spartn.sim.expert import make_expert
     from spartn.sim.scene import GraspScene
 
     demos, success = [], []
@@ -115,7 +119,7 @@ def collect_relabels(policy, objects, seeds, scene_config=None, start_index: int
                 scene.reset(obj, int(s))
                 if hasattr(policy, "reset"):
                     policy.reset()
-                record = rollout_episode(scene, policy, max_steps=max_steps, expert=Expert())
+                record = rollout_episode(scene, policy, max_steps=max_steps, expert=make_expert(expert))
                 success.append(bool(record.success))
                 demo = relabelled_demo(record, f"demo_{start_index + i}", obj.name)
                 if demo is not None:
@@ -147,6 +151,7 @@ def dagger(config: DaggerConfig) -> dict:
     meta = read_meta(cfg.data)
     objects = resolve_objects(cfg.objects)
     scene_config = _scene_config(meta)
+    expert = cfg.expert or str(meta.attrs.get("expert", "deadline"))
 
     def bc(round_dir: Path, extra) -> Path:
         tc = TrainConfig(data=cfg.data, out=round_dir, encoder=cfg.encoder, loss=cfg.loss, steps=cfg.steps,
@@ -168,13 +173,14 @@ def dagger(config: DaggerConfig) -> dict:
         picks, seeds = episode_plan(cfg.seed, r, cfg.episodes_per_round, len(objects))
         demos, success = collect_relabels(policy, [objects[i] for i in picks], seeds, scene_config,
                                           start_index=len(aggregate),
-                                          max_steps=cfg.max_steps, quiet=cfg.quiet)
+                                          max_steps=cfg.max_steps, quiet=cfg.quiet, expert=expert)
         aggregate += demos
         round_dir = out / f"round_{r}"
         round_dir.mkdir(parents=True, exist_ok=True)
         dmeta = DatasetMeta(camera=meta.camera, gripper_mask=meta.gripper_mask, action_scale=meta.action_scale,
                             env_args=meta.env_args, attrs={"dagger_round": r, "dagger_seed": cfg.seed,
-                                                           "source": str(cfg.data)})
+                                                           "source": str(cfg.data),
+                                                           "expert": expert})
         # Every aggregated demo trains (D's own /mask/valid stays the validation split).
         agg_path = write_demos(round_dir / "dagger.hdf5", aggregate, dmeta, valid_fraction=0.0)
         ckpt = bc(round_dir, agg_path)

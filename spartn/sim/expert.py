@@ -9,7 +9,10 @@ Each step's label is the SE(3) delta from the current pose to the next waypoint,
 (±6 cm, ±π/6 per axis) and nothing tighter. Every call re-plans from the current state with the *remaining*
 steps as the deadline (``max(HORIZON − t, 1)``), so DART's and DAgger's off-path states get a correction spread
 over the steps that are left, as GA-DDPG's re-planned labels are. The grasp too is chosen again at every call,
-so an action is a function of the state and the step alone.
+so an action is a function of the state and the step alone. With ``grasp="sticky"`` (``spartn collect --expert
+deadline-sticky``) the grasp is chosen once and kept while the hand stays on the plan, and chosen again only where
+the hand is off it (DART noise, a policy's own action) or the object moved: OMG's plan-once, and this expert's
+behaviour before 0bd3679 (issue 16 measures both).
 
 :class:`StepCappedExpert` is the earlier expert (least rotation from the current hand, per-step caps of
 2.5 cm / 0.12 rad, no deadline). Its demos rotate a median 1.4° a step, and on its benchmark DAgger scored below
@@ -18,10 +21,12 @@ BC; it stays for comparison (``spartn collect --expert capped``).
 
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from spartn.geometry import GRIPPER_CLOSE, GRIPPER_OPEN, clip_action, encode_action, invert, make_pose
+from spartn.geometry import GRIPPER_CLOSE, GRIPPER_OPEN, clip_action, decode_action, encode_action, invert, make_pose
 from spartn.sim.grasps import gripper_corners, load_grasps
 from spartn.sim.scene import IK_TOLERANCE_POS, IK_TOLERANCE_ROT, TABLE_TOP_Z, pose_error
 
@@ -239,6 +244,15 @@ UPSIDE_DOWN_Z = 0.3
 JOINT_WEIGHTS = np.array([1.0, 1.0, 1.0, 1.0, 0.5, 0.5, 0.5])
 #: Cost per metre of contact depth shallower than mid-pad (2 cm behind the fingertips), in joint-space radians.
 DEPTH_COST = 20.0
+#: ``grasp="sticky"``: a hand farther than this from where the last label should have taken it is off the plan,
+#: and the grasp is chosen again from the visited state.
+OFF_PLAN_POS = 0.005
+OFF_PLAN_ROT = 0.03
+#: ... and an object that moved more than this since the grasp was chosen.
+OBJECT_MOVED_POS = 0.005
+OBJECT_MOVED_ROT = 0.05
+#: Grasp-choice modes of :class:`Expert`.
+GRASP_MODES = ("every", "sticky")
 #: Steps past the horizon after which the expert closes wherever it is (the episode then fails honestly).
 OVERTIME = 4
 
@@ -279,13 +293,17 @@ class Expert:
 
     It reads the step index from ``scene.num_steps``, so it labels any visited state of any episode; ``reset()``
     starts a new episode. ``grasp_switches`` counts how often a re-plan chose another grasp (a diagnostic of label
-    consistency at off-path states).
+    consistency at off-path states). ``grasp``: ``"every"`` chooses the grasp at every call; ``"sticky"`` keeps it
+    while the hand is on the plan (module docstring).
     """
 
     def __init__(self, horizon: int = HORIZON, approach_steps: int = APPROACH_STEPS, standoff: float = STANDOFF,
-                 max_hand_rotation: float = MAX_HAND_ROTATION, check_ik: int = 16):
+                 max_hand_rotation: float = MAX_HAND_ROTATION, check_ik: int = 16, grasp: str = "every"):
         if not 1 <= approach_steps < horizon:
             raise ValueError(f"need 1 <= approach_steps < horizon, got {approach_steps}, {horizon}")
+        if grasp not in GRASP_MODES:
+            raise ValueError(f"unknown grasp mode {grasp!r}: choose one of {', '.join(GRASP_MODES)}")
+        self.grasp = grasp
         self.horizon = int(horizon)
         self.approach_steps = int(approach_steps)
         self.standoff = float(standoff)
@@ -296,6 +314,8 @@ class Expert:
     def reset(self) -> None:
         self._key = None
         self._T_obj_grasp: np.ndarray | None = None
+        self._T_world_obj_at_choice: np.ndarray | None = None
+        self._expected: np.ndarray | None = None
         self.grasp_switches = 0
 
     # ------------------------------------------------------------------ grasp choice
@@ -354,14 +374,27 @@ class Expert:
         if key != self._key:
             self.reset()
             self._key = key
-        # Chosen again at every call, from the current state only: the label is then a function of the state and
-        # the steps left, the same in a demo, at a DART state, a DAgger state or a SPARTN perturbation (a choice
-        # kept from an earlier state would make the labels depend on history no policy can see).
+        # "every": chosen again at every call, from the current state only: the label is then a function of the
+        # state and the steps left, the same in a demo, at a DART state, a DAgger state or a SPARTN perturbation.
+        # "sticky": kept while the hand is where the last label sent it and the object has not moved, so a demo
+        # follows one plan (its labels then depend on the episode's start, which no policy sees).
+        if self.grasp == "sticky" and self._T_obj_grasp is not None and not self._off_plan(scene):
+            return self._T_obj_grasp
         new = self.choose_grasp(scene)
+        self._T_world_obj_at_choice = scene.object_pose()
         if self._T_obj_grasp is not None and new is not None and not np.allclose(new, self._T_obj_grasp):
             self.grasp_switches += 1
         self._T_obj_grasp = new
         return self._T_obj_grasp
+
+    def _off_plan(self, scene) -> bool:
+        """True when the hand is off the last label's target or the object moved since the grasp was chosen."""
+        moved = any(e > tol for e, tol in zip(pose_error(self._T_world_obj_at_choice, scene.object_pose()),
+                                              (OBJECT_MOVED_POS, OBJECT_MOVED_ROT), strict=True))
+        off = self._expected is None or any(
+            e > tol for e, tol in zip(pose_error(self._expected, scene.ee_pose()), (OFF_PLAN_POS, OFF_PLAN_ROT),
+                                      strict=True))
+        return moved or off
 
     # ------------------------------------------------------------------ acting
     def remaining(self, scene) -> int:
@@ -383,17 +416,21 @@ class Expert:
         """The expert's normalised 7-D action at the scene's current state (re-planned; clipped to [−1, 1])."""
         T_world_target, close = self.target(scene)
         if close:
+            self._expected = None
             return encode_action(np.eye(4), GRIPPER_CLOSE, scene.action_scale)
-        action, _ = clip_action(encode_action(invert(scene.ee_pose()) @ T_world_target, GRIPPER_OPEN,
-                                              scene.action_scale))
+        T_world_ee = scene.ee_pose()
+        action, _ = clip_action(encode_action(invert(T_world_ee) @ T_world_target, GRIPPER_OPEN, scene.action_scale))
+        if self.grasp == "sticky":
+            self._expected = T_world_ee @ decode_action(action, scene.action_scale)[0]
         return action
 
 
-EXPERTS = {"deadline": Expert, "capped": StepCappedExpert}
+EXPERTS = {"deadline": Expert, "deadline-sticky": partial(Expert, grasp="sticky"), "capped": StepCappedExpert}
 
 
 def make_expert(name: str = "deadline"):
-    """``"deadline"`` (GA-DDPG's horizon planner, the default) or ``"capped"`` (the earlier expert)."""
+    """``"deadline"`` (GA-DDPG's horizon planner, the default), ``"deadline-sticky"`` (the same planner keeping
+    its grasp while on the plan) or ``"capped"`` (the earlier expert)."""
     if name not in EXPERTS:
         raise ValueError(f"unknown expert {name!r}: choose one of {', '.join(EXPERTS)}")
     return EXPERTS[name]()

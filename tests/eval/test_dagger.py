@@ -63,3 +63,34 @@ def test_dagger_tiny_run(tmp_path, sim_demos):
     policy = Policy.load(summary["checkpoint"], threads=None)
     assert policy.act(np.zeros((32, 32, 3), np.uint8), np.eye(4)).shape == (7,)
     assert json.loads((tmp_path / "dagger" / "summary.json").read_text())["checkpoint"] == summary["checkpoint"]
+    assert meta.attrs["expert"] == "deadline"  # sim_demos' collector
+
+
+def test_dagger_relabels_with_the_expert_that_collected_the_demos(tmp_path, sim_demos, monkeypatch):
+    """The relabelling expert is the demos' own (their ``expert`` attribute) unless the config names one."""
+    import shutil
+
+    import h5py
+
+    import spartn.eval.dagger as dagger_mod
+
+    data = tmp_path / "capped.hdf5"
+    shutil.copyfile(sim_demos, data)
+    with h5py.File(data, "r+") as f:
+        f["data"].attrs["expert"] = "capped"
+    seen = []
+
+    def fake_relabels(policy, objects, seeds, scene_config=None, start_index=0, max_steps=40, quiet=True,
+                      expert="deadline"):
+        seen.append(expert)
+        return [], []
+
+    monkeypatch.setattr(dagger_mod, "collect_relabels", fake_relabels)
+    monkeypatch.setattr(dagger_mod, "write_demos", lambda path, demos, meta, valid_fraction: None)
+    monkeypatch.setattr("spartn.policy.train", lambda tc: tmp_path / "ckpt.pt")
+    monkeypatch.setattr("spartn.policy.Policy.load", staticmethod(lambda path: None))
+    (tmp_path / "ckpt.pt").write_bytes(b"")
+    for name, want in ((None, "capped"), ("deadline-sticky", "deadline-sticky")):
+        dagger(DaggerConfig(data=data, out=tmp_path / f"d-{name}", rounds=1, episodes_per_round=1, steps=1,
+                            expert=name, quiet=True))
+        assert seen.pop() == want

@@ -125,3 +125,48 @@ def test_labels_depend_on_the_steps_left(scene):
         T, _ = decode_action(Expert().act(scene), scene.action_scale)
         sizes.append(np.linalg.norm(T[:3, 3]))
     assert sizes[1] > 1.5 * sizes[0]
+
+
+def _counting(expert):
+    calls = []
+    choose = expert.choose_grasp
+
+    def counted(scene):
+        calls.append(scene.num_steps)
+        return choose(scene)
+
+    expert.choose_grasp = counted
+    return calls
+
+
+def test_sticky_expert_chooses_once_on_the_plan_and_again_off_it(scene):
+    """grasp="sticky" (OMG's plan-once): one grasp choice for a whole clean demo, a new one where the hand was
+    pushed off the plan, and none after that while it follows the new plan; "every" chooses at every call."""
+    obj = resolve_objects("random_010")[0]
+    for mode in ("every", "sticky"):
+        scene.reset(obj, 14)
+        expert = Expert(grasp=mode)
+        calls = _counting(expert)
+        n, done = 0, False
+        while not done:
+            if n == 8:
+                scene.set_ee_pose(scene.ee_pose() @ _pose([0.04, -0.04, 0.0, 0.2, -0.2, 0.2]))
+            done = scene.step(expert.act(scene))
+            n += 1
+        assert scene.success
+        if mode == "every":
+            assert calls == list(range(n))
+        else:
+            assert calls == [0, 8]
+
+
+def test_sticky_and_every_agree_on_a_clean_demo_start(scene):
+    """At an episode's first state both modes choose the same grasp and give the same action."""
+    obj = resolve_objects("random_321")[0]
+    scene.reset(obj, 16)
+    np.testing.assert_allclose(Expert(grasp="sticky").act(scene), Expert().act(scene), atol=1e-12)
+
+
+def test_unknown_grasp_mode_is_refused():
+    with pytest.raises(ValueError, match="grasp mode"):
+        Expert(grasp="once")
