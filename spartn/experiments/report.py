@@ -23,19 +23,44 @@ def _eval_results(out: Path, m, seeds, set_name: str) -> list[dict]:
 
 
 def aggregate(out: Path, methods, seeds, sets) -> dict:
-    """``{method: {set: {"mean", "se", "seeds"}}}`` from ``eval/<method>/seed_<s>/<set>/results.json``.
+    """``{method: {set: {"mean", "se", "seeds", "episodes", "objects"}}}`` from
+    ``eval/<method>/seed_<s>/<set>/results.json``; ``episodes`` / ``objects`` are per seed (what was run).
 
     The standard error is over policy seeds (sample std / √n, 0 for one seed), as in the paper's tables.
     """
     table: dict = {}
     for m in methods:
         for set_name in sets:
-            rates = [float(r["success_rate"]) for r in _eval_results(out, m, seeds, set_name)]
+            results = _eval_results(out, m, seeds, set_name)
+            rates = [float(r["success_rate"]) for r in results]
             if not rates:
                 continue
             mean, se = mean_se(rates)
-            table.setdefault(m.name, {})[set_name] = {"mean": mean, "se": se, "seeds": rates}
+            trials = [r.get("trials", []) for r in results]
+            table.setdefault(m.name, {})[set_name] = {
+                "mean": mean, "se": se, "seeds": rates, "episodes": [len(t) for t in trials],
+                "objects": [len({e["object"] for e in t}) for t in trials]}
     return table
+
+
+def episodes_heading(table: dict, sets, config: dict) -> str:
+    """What each policy seed was evaluated on, per set, from the results (``"held-out OOD 104 episodes (13
+    objects × 8)"``); the configured trials per object where the table does not say."""
+    parts = []
+    for s in sets:
+        counts = {(n, k) for cells in table.values() if s in cells
+                  for n, k in zip(cells[s].get("episodes", []), cells[s].get("objects", []), strict=True) if n}
+        if not counts:
+            continue
+        if len(counts) == 1:
+            (n, k), = counts
+            per = f" ({k} objects × {n // k})" if k and n % k == 0 else f" ({k} objects)"
+            parts.append(f"{SET_TITLES.get(s, s)}: {n} episodes{per}")
+        else:
+            parts.append(f"{SET_TITLES.get(s, s)}: {min(n for n, _ in counts)}–{max(n for n, _ in counts)} episodes")
+    if not parts:
+        return f"{config['eval']['trials']} trials per held-out object"
+    return "per policy seed " + "; ".join(parts)
 
 
 def _episodes(out: Path, name: str, seed, set_name: str) -> dict | None:
@@ -217,7 +242,7 @@ def markdown_tables(table: dict, methods, sets, config: dict, timings: dict, dia
     seeds = config["experiment"]["seeds"]
     lines.append(
         f"Success rate (%), mean ± standard error over {len(seeds)} policy seed(s); "
-        f"{config['eval']['trials']} trials per held-out object, identical scene seeds for every method."
+        f"{episodes_heading(table, sets, config)}, identical scene seeds for every method."
     )
     lines += [
         "",

@@ -96,7 +96,8 @@ def test_aggregate_mean_and_standard_error(tmp_path):
         for seed, r in enumerate(rs):
             p = tmp_path / "eval" / name / f"seed_{seed}" / "heldout-ood"
             p.mkdir(parents=True)
-            (p / "results.json").write_text(json.dumps({"success_rate": r}))
+            trials = [{"object": f"obj{i % 13}", "trial": i // 13, "success": True} for i in range(104)]
+            (p / "results.json").write_text(json.dumps({"success_rate": r, "trials": trials}))
     table = aggregate(tmp_path, methods, [0, 1, 2], ["heldout-ood"])
     assert table["spartn"]["heldout-ood"]["mean"] == pytest.approx(0.7)
     assert table["bc"]["heldout-ood"]["se"] == pytest.approx(0.1 / 3**0.5)
@@ -104,6 +105,9 @@ def test_aggregate_mean_and_standard_error(tmp_path):
     md = markdown_tables(table, methods, ["heldout-ood"], load_profile("quick"), {"collect": {"seconds": 3.0}})
     assert "| spartn | RGB | 70.0 ± 5.8 |" in md
     assert "| collect | 3.0 |" in md
+    # The heading says what was run, per set (not the profile's trials per object).
+    assert table["bc"]["heldout-ood"]["episodes"] == [104] * 3 and table["bc"]["heldout-ood"]["objects"] == [13] * 3
+    assert "per policy seed held-out OOD (paper: YCB): 104 episodes (13 objects × 8)," in md
 
 
 def test_capped_failures_split_failed_episodes_by_kind(tmp_path):
