@@ -2,7 +2,8 @@
 
 Runs N expert episodes (objects and scene seeds exactly as ``spartn collect --seed 0`` draws them) without writing a
 dataset, and prints the success rate, the episode lengths and the per-step rotation (°) and translation (mm) of the
-open-gripper actions (median, p90, max): the numbers of docs/sim.md's expert table.
+open-gripper actions (median, p90, max): the numbers of docs/sim.md's expert table. ``grasp_switches``: how many
+episodes changed their grasp along the way, and how many changes in all (the deadline experts only).
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from spartn.sim.scene import GraspScene, SceneConfig
 
 def probe(object_set: str, n: int, expert_name: str = "deadline") -> dict:
     chosen = episode_objects(resolve_objects(object_set), n, 0)
-    rots, trans, lengths, failures = [], [], [], []
+    rots, trans, lengths, failures, switches = [], [], [], [], []
     t0 = time.perf_counter()
     with GraspScene(SceneConfig()) as scene:
         for i in range(n):
@@ -37,6 +38,7 @@ def probe(object_set: str, n: int, expert_name: str = "deadline") -> dict:
                 done = scene.step(action)
                 steps += 1
             lengths.append(steps)
+            switches.append(int(getattr(expert, "grasp_switches", 0)))
             if not scene.success:
                 failures.append(chosen[i].name)
     def q(v):
@@ -44,6 +46,7 @@ def probe(object_set: str, n: int, expert_name: str = "deadline") -> dict:
                 "max": round(float(np.max(v)), 1)}
     return {"set": object_set, "episodes": n, "expert": expert_name, "success": (n - len(failures)) / n,
             "failures": failures, "steps": q(lengths), "rotation_deg": q(rots), "translation_mm": q(trans),
+            "grasp_switches": {"episodes_with_any": int(np.count_nonzero(switches)), "total": int(sum(switches))},
             "seconds": round(time.perf_counter() - t0, 1)}
 
 

@@ -63,6 +63,7 @@ def atomic_dir(path) -> Iterator[Path]:
     succeeds it replaces ``path`` (an existing folder there is removed first), when it raises it is deleted."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    sweep_stale(target=path)  # the temp folders of earlier exports to the same path that were killed
     tmp = temp_path(path)
     shutil.rmtree(tmp, ignore_errors=True)
     try:
@@ -103,7 +104,8 @@ def _writer_is_dead(host: str | None, pid: int) -> bool:
 
 
 def sweep_stale(target=None, folder=None) -> list[Path]:
-    """Delete the temp files of writers that died (kill -9, out of memory, a lost node); returns what was removed.
+    """Delete the temp files (and temp folders of :func:`atomic_dir`) of writers that died (kill -9, out of memory,
+    a lost node); returns what was removed.
 
     ``target``: only the temp files of that one file (``OUT.tmp-*`` beside ``OUT``), so a user's own files that
     happen to look alike are never touched. ``folder``: every temp file in a folder spartn owns (a shard folder,
@@ -115,14 +117,17 @@ def sweep_stale(target=None, folder=None) -> list[Path]:
         target = Path(target)
         candidates = target.parent.glob(f"{glob.escape(target.name)}.tmp-*") if target.parent.is_dir() else []
     else:
-        candidates = Path(folder).rglob("*.tmp-*") if Path(folder).is_dir() else []
+        candidates = sorted(Path(folder).rglob("*.tmp-*")) if Path(folder).is_dir() else []
     removed = []
     for p in candidates:
         m = _TMP.search(p.name)
-        if m is None or not p.is_file() or not _writer_is_dead(m["host"], int(m["pid"])):
+        if m is None or not (p.is_file() or p.is_dir()) or not _writer_is_dead(m["host"], int(m["pid"])):
             continue
         try:
-            p.unlink()
+            if p.is_dir():
+                shutil.rmtree(p)
+            else:
+                p.unlink()
             removed.append(p)
         except FileNotFoundError:  # another process swept it first
             pass

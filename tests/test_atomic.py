@@ -60,6 +60,13 @@ def test_sweep_removes_only_dead_writers_temp_files_of_its_target(tmp_path):
         deep.write_bytes(b"x")
         (tmp_path / "cache" / f"b.png.tmp-{me}.png").write_bytes(b"x")
         assert sweep_stale(folder=tmp_path / "cache") == [deep]
+        # The temp folder of a killed atomic_dir export goes too; a live writer's stays.
+        dead_dir, live_dir = tmp_path / f"export.tmp-{gone}", tmp_path / f"{temp_path(tmp_path / 'export').name}"
+        for d in (dead_dir, live_dir):
+            (d / "images").mkdir(parents=True)
+            (d / "images" / "0.png").write_bytes(b"x")
+        assert sweep_stale(target=tmp_path / "export") == [dead_dir]
+        assert live_dir.exists() and not dead_dir.exists()
     finally:
         live.kill()
         live.wait()

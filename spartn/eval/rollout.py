@@ -209,9 +209,59 @@ def _run_trial(job: tuple) -> dict:
     return out
 
 
+#: A pooled evaluation worker is replaced after this many episodes (each PyBullet reset grows a process by ~0.1 MB).
+RECYCLE_EPISODES = 250
+
+
+def trials_dir(out_dir) -> Path:
+    """``out_dir/trials.parts``: one finished trial per file while an evaluation runs (its resume point)."""
+    return Path(out_dir) / "trials.parts"
+
+
+def _policy_identity(policy) -> str | None:
+    """What a trial's result depends on besides its scene: a checkpoint's sha256, a built-in's name, or None for a
+    policy object (whose trials are then not resumable)."""
+    import hashlib
+
+    if str(policy) in ("expert", "random"):
+        return str(policy)
+    if isinstance(policy, str | Path):
+        with open(policy, "rb") as f:
+            return hashlib.file_digest(f, "sha256").hexdigest()
+    return None
+
+
+def _trial_file(out_dir, job: tuple) -> Path:
+    return trials_dir(out_dir) / f"{job[0]['name']}__{job[1]}.json"
+
+
+def _load_done_trial(path: Path, key: str) -> dict | None:
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return data.get("record") if data.get("key") == key else None
+
+
+def _finish_trial(out_dir, job: tuple, record: dict, key: str | None) -> dict:
+    """Write a finished trial's video (if it has frames) and its resume file; returns the record without frames."""
+    frames = record.pop("frames", None)
+    if frames is not None:
+        name = f"{record['object']}_trial{record['trial']}_{'ok' if record['success'] else 'fail'}.mp4"
+        record["video"] = str(write_video(Path(out_dir) / "videos" / name, frames))
+    if key is not None:
+        write_text(_trial_file(out_dir, job), json.dumps({"key": key, "record": record}))
+    return record
+
+
 def evaluate(policy, objects, trials: int, seed: int, out_dir, videos: int = 0, workers: int = 1,
-             quiet: bool = False, config=None, max_steps: int | None = None) -> dict:
+             quiet: bool = False, config=None, max_steps: int | None = None, keep_trials: bool = False) -> dict:
     """Evaluate ``policy`` on ``trials`` trials per object; write ``out_dir/results.json`` (+ videos).
+
+    Resumes per trial: each finished trial is kept in ``out_dir/trials.parts/`` (tagged with the policy's
+    checkpoint digest, the trial's scene seed, the episode cap and the scene config), a rerun after a kill skips
+    those, and the folder is removed once ``results.json`` is written (``keep_trials`` keeps it). The results are
+    the same whether a run was interrupted or not: every trial depends on its scene seed only.
 
     Args:
         policy: ``"expert"``, ``"random"``, a checkpoint path, or a policy object (workers must be 1 then,
@@ -223,6 +273,7 @@ def evaluate(policy, objects, trials: int, seed: int, out_dir, videos: int = 0, 
         videos: number of rollouts (the first ``videos`` trials in order) saved as mp4.
         workers: processes.
         config: :class:`spartn.sim.scene.SceneConfig` (default: the benchmark's).
+        keep_trials: keep ``trials.parts/`` after success.
     Returns:
         the results dict: ``success_rate`` (0–1), ``stderr``, ``per_object`` {name: rate},
         ``trials`` [{object, trial, seed, success, steps}], ``policy``, ``objects``, ``seed``, ``n_trials``,
@@ -248,37 +299,52 @@ def evaluate(policy, objects, trials: int, seed: int, out_dir, videos: int = 0, 
     for obj in objs:
         for t in range(trials):
             jobs.append((obj.to_dict(), t, trial_seed(seed, obj.name, t), len(jobs) < videos, steps_cap))
-    results = []
+    identity = _policy_identity(policy_spec if policy_spec is not None else policy)
+    from spartn.atomic import sweep_stale
+    from spartn.data.shards import digest
+
+    def trial_key(job: tuple) -> str | None:
+        if identity is None:
+            return None
+        return digest({"policy": identity, "object": job[0], "trial": job[1], "scene_seed": job[2],
+                       "video": job[3], "max_steps": job[4], "config": cfg.to_dict()})
+
+    results: dict[int, dict] = {}
+    if identity is not None:
+        trials_dir(out_dir).mkdir(exist_ok=True)
+        sweep_stale(folder=trials_dir(out_dir))
+        for i, job in enumerate(jobs):
+            done = _load_done_trial(_trial_file(out_dir, job), trial_key(job))
+            if done is not None and (not job[3] or Path(done.get("video", "")).exists()):
+                results[i] = done
+    todo = [i for i in range(len(jobs)) if i not in results]
     with progress_bar(quiet) as bar:
-        task = bar.add_task("eval", total=len(jobs))
-        if not pooled:
+        task = bar.add_task("eval", total=len(jobs), completed=len(results))
+        if todo and not pooled:
             from spartn.sim.scene import GraspScene
 
             _WORKER["scene"] = GraspScene(cfg)
             _WORKER["policy"] = resolved
             try:
-                for job in jobs:
-                    results.append(_run_trial(job))
+                for i in todo:
+                    results[i] = _finish_trial(out_dir, jobs[i], _run_trial(jobs[i]), trial_key(jobs[i]))
                     bar.update(task, advance=1)
             finally:
                 _WORKER.pop("scene").close()
                 _WORKER.pop("policy", None)
-        else:
+        elif todo:
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor
 
             with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_worker_init,
-                                     initargs=(str(policy_spec), cfg.to_dict())) as pool:
-                for r in pool.map(_run_trial, jobs, chunksize=1):
-                    results.append(r)
+                                     initargs=(str(policy_spec), cfg.to_dict()),
+                                     max_tasks_per_child=RECYCLE_EPISODES) as pool:
+                for i, r in zip(todo, pool.map(_run_trial, [jobs[i] for i in todo], chunksize=1), strict=True):
+                    results[i] = _finish_trial(out_dir, jobs[i], r, trial_key(jobs[i]))
                     bar.update(task, advance=1)
-    video_paths = []
-    for r in results:
-        frames = r.pop("frames", None)
-        if frames is not None:
-            name = f"{r['object']}_trial{r['trial']}_{'ok' if r['success'] else 'fail'}.mp4"
-            video_paths.append(str(write_video(out_dir / "videos" / name, frames)))
-    summary = summarize(results)
+    ordered = [results[i] for i in range(len(jobs))]
+    video_paths = [r.pop("video") for r in ordered if "video" in r]
+    summary = summarize(ordered)
     summary.update({
         "policy": str(policy_spec) if policy_spec is not None else type(policy).__name__,
         "objects": objects if isinstance(objects, str) else [o.name for o in objs],
@@ -288,6 +354,10 @@ def evaluate(policy, objects, trials: int, seed: int, out_dir, videos: int = 0, 
         "videos": video_paths,
     })
     write_text(out_dir / "results.json", json.dumps(summary, indent=2))
+    if not keep_trials:
+        import shutil
+
+        shutil.rmtree(trials_dir(out_dir), ignore_errors=True)
     return summary
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from spartn.eval.rollout import ExpertPolicy, RandomPolicy, evaluate, rollout_episode, trial_seed
 from spartn.sim.expert import Expert
@@ -70,3 +71,37 @@ def test_unreadable_checkpoint_is_one_error_before_any_output_even_with_workers(
     assert "junk.pt: not a readable checkpoint" in proc.stderr
     assert "Traceback" not in proc.stderr and "BrokenProcessPool" not in proc.stderr
     assert not out.exists()
+
+
+def test_an_interrupted_evaluation_resumes_per_trial_with_the_same_results(tmp_path, monkeypatch):
+    """A failure between trials keeps the finished ones in trials.parts/; the rerun runs only the rest and writes
+    the results.json an uninterrupted run writes (then removes trials.parts/)."""
+    import spartn.eval.rollout as rollout
+
+    objs = resolve_objects("cube,random_950")
+    whole = evaluate("random", objs, trials=2, seed=3, out_dir=tmp_path / "whole", quiet=True, max_steps=3)
+    assert not rollout.trials_dir(tmp_path / "whole").exists()
+
+    run_trial, ran, limit = rollout._run_trial, [], [3]
+
+    def dies_after_three(job):
+        if len(ran) == limit[0]:
+            raise RuntimeError("killed")
+        ran.append((job[0]["name"], job[1]))
+        return run_trial(job)
+
+    monkeypatch.setattr(rollout, "_run_trial", dies_after_three)
+    with pytest.raises(RuntimeError, match="killed"):
+        evaluate("random", objs, trials=2, seed=3, out_dir=tmp_path / "cut", quiet=True, max_steps=3)
+    assert len(list(rollout.trials_dir(tmp_path / "cut").glob("*.json"))) == 3
+    assert not (tmp_path / "cut" / "results.json").exists()
+    ran.clear()
+    limit[0] = None
+    resumed = evaluate("random", objs, trials=2, seed=3, out_dir=tmp_path / "cut", quiet=True, max_steps=3)
+    assert ran == [("random_950", 1)]  # only the trial the kill left
+    assert (tmp_path / "cut" / "results.json").read_text() == (tmp_path / "whole" / "results.json").read_text()
+    assert resumed == whole and not rollout.trials_dir(tmp_path / "cut").exists()
+    # Finished trials of another evaluation (here: another episode cap) are not reused.
+    ran.clear()
+    evaluate("random", objs, trials=2, seed=3, out_dir=tmp_path / "whole", quiet=True, max_steps=4, keep_trials=True)
+    assert len(ran) == 4 and len(list(rollout.trials_dir(tmp_path / "whole").glob("*.json"))) == 4
