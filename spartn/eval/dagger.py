@@ -10,6 +10,7 @@ policy out in the benchmark, asks the expert to re-plan from every visited state
     round_<r>/checkpoint.pt          BC on D ∪ D_dagger
     checkpoint.pt                    a copy of the last round's policy
     summary.json                     per-round rollout success and sample counts
+    progress.json                    the rounds finished so far (a rerun after a kill resumes after them)
 """
 
 from __future__ import annotations
@@ -131,6 +132,30 @@ def collect_relabels(policy, objects, seeds, scene_config=None, start_index: int
     return demos, success
 
 
+def _finished_rounds(path: Path, identity: dict, last: int) -> tuple[list[dict], list[Demo]]:
+    """(rounds 0..≤ ``last``, aggregate demos) that ``progress.json`` records for a run with these settings,
+    else ([], []).
+
+    Round r's rollouts depend only on (seed, r) and round r−1's policy, so resuming after the last finished round
+    gives what an uninterrupted run gives. Rounds whose files are gone are dropped with everything after them.
+    """
+    from spartn.data import load_demos
+
+    try:
+        saved = json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return [], []
+    if saved.get("identity") != json.loads(json.dumps(identity)):
+        return [], []
+    rounds = []
+    for r in saved.get("rounds", [])[: last + 1]:
+        if not Path(r["checkpoint"]).exists() or ("aggregate" in r and not Path(r["aggregate"]).exists()):
+            break
+        rounds.append(r)
+    aggregate = load_demos(rounds[-1]["aggregate"])[0] if rounds and "aggregate" in rounds[-1] else []
+    return rounds, aggregate
+
+
 def _scene_config(meta: DatasetMeta):
     from spartn.sim.scene import SceneConfig
 
@@ -160,15 +185,22 @@ def dagger(config: DaggerConfig) -> dict:
                          horizon=cfg.horizon, device=cfg.device, threads=cfg.threads)
         return train(tc)
 
-    rounds = []
-    if cfg.init_policy is not None:
+    # Resume after the rounds a killed run finished with the same settings (devices and verbosity aside).
+    progress_path = out / "progress.json"
+    identity = {k: v for k, v in cfg.to_dict().items() if k not in ("quiet", "device", "threads", "rounds")}
+    identity["expert"] = expert
+    rounds, aggregate = _finished_rounds(progress_path, identity, cfg.rounds)
+    if rounds:
+        ckpt = Path(rounds[-1]["checkpoint"])
+    elif cfg.init_policy is not None:
         ckpt = Path(cfg.init_policy)
         ckpt = ckpt / "checkpoint.pt" if ckpt.is_dir() else ckpt
     else:
         ckpt = bc(out / "round_0", None)
-    rounds.append({"round": 0, "checkpoint": str(ckpt), "dagger_samples": 0, "rollout_success": None})
-    aggregate: list[Demo] = []
-    for r in range(1, cfg.rounds + 1):
+    if not rounds:
+        rounds.append({"round": 0, "checkpoint": str(ckpt), "dagger_samples": 0, "rollout_success": None})
+        write_text(progress_path, json.dumps({"identity": identity, "rounds": rounds}, indent=2))
+    for r in range(len(rounds), cfg.rounds + 1):
         policy = Policy.load(ckpt)
         picks, seeds = episode_plan(cfg.seed, r, cfg.episodes_per_round, len(objects))
         demos, success = collect_relabels(policy, [objects[i] for i in picks], seeds, scene_config,
@@ -186,7 +218,8 @@ def dagger(config: DaggerConfig) -> dict:
         ckpt = bc(round_dir, agg_path)
         rounds.append({"round": r, "checkpoint": str(ckpt), "dagger_samples": int(sum(len(d) for d in aggregate)),
                        "rollout_success": float(np.mean(success)) if success else None,
-                       "episodes": len(success)})
+                       "episodes": len(success), "aggregate": str(agg_path)})
+        write_text(progress_path, json.dumps({"identity": identity, "rounds": rounds}, indent=2))
     final = out / "checkpoint.pt"
     with atomic_path(final) as tmp:
         shutil.copyfile(ckpt, tmp)

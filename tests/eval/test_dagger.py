@@ -94,3 +94,43 @@ def test_dagger_relabels_with_the_expert_that_collected_the_demos(tmp_path, sim_
         dagger(DaggerConfig(data=data, out=tmp_path / f"d-{name}", rounds=1, episodes_per_round=1, steps=1,
                             expert=name, quiet=True))
         assert seen.pop() == want
+
+
+def test_a_killed_dagger_resumes_after_its_last_finished_round(tmp_path, sim_demos, monkeypatch):
+    """A failure in round 2's rollouts keeps round 0 and 1; the rerun does round 2 only, and ends with what an
+    uninterrupted run ends with (the same aggregate and the same final weights)."""
+    import torch
+
+    import spartn.eval.dagger as dagger_mod
+
+    def cfg(out):
+        return DaggerConfig(data=sim_demos, out=tmp_path / out, objects="train", rounds=2, episodes_per_round=1,
+                            steps=3, batch=8, seed=0, max_steps=5, quiet=True)
+
+    whole = dagger(cfg("whole"))
+    relabels, calls, fail_at = dagger_mod.collect_relabels, [], [2]
+
+    def dies_in_round_two(*args, **kwargs):
+        calls.append(kwargs["start_index"])
+        if len(calls) == fail_at[0]:
+            raise RuntimeError("killed")
+        return relabels(*args, **kwargs)
+
+    monkeypatch.setattr(dagger_mod, "collect_relabels", dies_in_round_two)
+    with pytest.raises(RuntimeError, match="killed"):
+        dagger(cfg("cut"))
+    assert [r["round"] for r in json.loads((tmp_path / "cut" / "progress.json").read_text())["rounds"]] == [0, 1]
+    calls.clear()
+    fail_at[0] = None
+    resumed = dagger(cfg("cut"))
+    assert len(calls) == 1  # round 2's rollouts only
+    strip = [{k: v for k, v in r.items() if k not in ("checkpoint", "aggregate")} for r in resumed["rounds"]]
+    assert strip == [{k: v for k, v in r.items() if k not in ("checkpoint", "aggregate")} for r in whole["rounds"]]
+    a = torch.load(whole["checkpoint"], map_location="cpu", weights_only=False)["model"]
+    b = torch.load(resumed["checkpoint"], map_location="cpu", weights_only=False)["model"]
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    da, _ = load_demos(tmp_path / "whole" / "round_2" / "dagger.hdf5")
+    db, _ = load_demos(tmp_path / "cut" / "round_2" / "dagger.hdf5")
+    assert [len(d) for d in da] == [len(d) for d in db]
+    assert all(np.array_equal(x.actions, y.actions) and np.array_equal(x.images, y.images)
+               for x, y in zip(da, db, strict=True))
