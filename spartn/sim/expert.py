@@ -294,16 +294,19 @@ class Expert:
     It reads the step index from ``scene.num_steps``, so it labels any visited state of any episode; ``reset()``
     starts a new episode. ``grasp_switches`` counts how often a re-plan chose another grasp (a diagnostic of label
     consistency at off-path states). ``grasp``: ``"every"`` chooses the grasp at every call; ``"sticky"`` keeps it
-    while the hand is on the plan (module docstring).
+    while the hand is on the plan (module docstring). ``depth_cost``: the mid-pad contact preference (0: none, the
+    rule before 0bd3679, which also picks fingertip contacts).
     """
 
     def __init__(self, horizon: int = HORIZON, approach_steps: int = APPROACH_STEPS, standoff: float = STANDOFF,
-                 max_hand_rotation: float = MAX_HAND_ROTATION, check_ik: int = 16, grasp: str = "every"):
+                 max_hand_rotation: float = MAX_HAND_ROTATION, check_ik: int = 16, grasp: str = "every",
+                 depth_cost: float = DEPTH_COST):
         if not 1 <= approach_steps < horizon:
             raise ValueError(f"need 1 <= approach_steps < horizon, got {approach_steps}, {horizon}")
         if grasp not in GRASP_MODES:
             raise ValueError(f"unknown grasp mode {grasp!r}: choose one of {', '.join(GRASP_MODES)}")
         self.grasp = grasp
+        self.depth_cost = float(depth_cost)
         self.horizon = int(horizon)
         self.approach_steps = int(approach_steps)
         self.standoff = float(standoff)
@@ -364,7 +367,7 @@ class Expert:
             q = scene.ik_solution(T_pre[i])
             if q is None or not scene.ik_reachable(Tw[i]):
                 continue
-            cost = float(np.linalg.norm(JOINT_WEIGHTS * (q - q_now))) + DEPTH_COST * (0.02 - depth[i])
+            cost = float(np.linalg.norm(JOINT_WEIGHTS * (q - q_now))) + self.depth_cost * (0.02 - depth[i])
             if cost < best_cost:
                 best, best_cost = G[i], cost
         return best if best is not None else G[order[0]]
@@ -425,12 +428,16 @@ class Expert:
         return action
 
 
-EXPERTS = {"deadline": Expert, "deadline-sticky": partial(Expert, grasp="sticky"), "capped": StepCappedExpert}
+EXPERTS = {"deadline": Expert, "deadline-sticky": partial(Expert, grasp="sticky"),
+           # 2d32ac7's expert, the one docs/runs/gate2-probe ran: sticky grasp, no contact-depth preference
+           "deadline-sticky-anydepth": partial(Expert, grasp="sticky", depth_cost=0.0),
+           "capped": StepCappedExpert}
 
 
 def make_expert(name: str = "deadline"):
     """``"deadline"`` (GA-DDPG's horizon planner, the default), ``"deadline-sticky"`` (the same planner keeping
-    its grasp while on the plan) or ``"capped"`` (the earlier expert)."""
+    its grasp while on the plan), ``"deadline-sticky-anydepth"`` (that, without the mid-pad contact preference:
+    the expert of 2d32ac7) or ``"capped"`` (the earlier expert)."""
     if name not in EXPERTS:
         raise ValueError(f"unknown expert {name!r}: choose one of {', '.join(EXPERTS)}")
     return EXPERTS[name]()
