@@ -292,9 +292,10 @@ def run_experiment(
     need_dart = int(col.get("dart_episodes", 0)) > 0
 
     def collect_stage():
-        from spartn.sim.collect import collect
+        from spartn.sim.collect import code_fingerprint, collect
 
-        key = {"collect": col, "dart": need_dart}
+        # The simulator's code keys the demos too: a collect made by other code is never reused.
+        key = {"collect": col, "dart": need_dart, "sim_code": code_fingerprint()}
         if (info := cache.done("collect", out / "collect", key)) is not None:
             return {**info, "cached": True}
         _log(
@@ -330,6 +331,8 @@ def run_experiment(
         )
 
     timed("collect", collect_stage)
+    # Every later stage is keyed by the demos' bytes, not only by the settings that made them.
+    col_key = {**col, "data_sha256": {p.name: file_digest(p) for p in (demos_path, dart_path) if p.exists()}}
 
     # ---- nerf ---------------------------------------------------------------------------------------------
     synths = sorted({m.synthesizer for m in methods if m.synthesizer})
@@ -338,7 +341,7 @@ def run_experiment(
     def nerf_stage():
         from spartn import nerf
 
-        key = {"collect": col, "nerf": nerf_key}
+        key = {"collect": col_key, "nerf": nerf_key}
         if (info := cache.done("nerf", nerf_dir, key)) is not None:
             return {**info, "cached": True}
         steps = int(nerf_cfg.get("steps", 0))
@@ -363,9 +366,9 @@ def run_experiment(
         noise = None  # (α, β, record): resolved from the demos once, and only if some set must be made
         for synth in synths:
             unit = out / "augment" / synth
-            key = _augment_unit_key(col, nerf_key, aug_cfg, synth)
+            key = _augment_unit_key(col_key, nerf_key, aug_cfg, synth)
             # Runs made before the NeRF settings left the HA and oracle keys keep their sets.
-            legacy = {"collect": col, "nerf": nerf_key, "augment": _augment_key(aug_cfg, synth),
+            legacy = {"collect": col_key, "nerf": nerf_key, "augment": _augment_key(aug_cfg, synth),
                       "synth": synth}
             if (info := cache.done("augment", unit, key, legacy)) is not None:
                 info_all[synth] = info
@@ -440,8 +443,8 @@ def run_experiment(
                 }
                 aug_key = _augment_key(aug_cfg, m.synthesizer) if aug else None
                 paths = {k: os.path.relpath(job[k], out) if job[k] else None for k in ("data", "aug", "out")}
-                key = {"job": {**job, **paths}, "collect": col, "augment": aug_key}
-                legacy = {"job": job, "collect": col, "augment": aug_key}
+                key = {"job": {**job, **paths}, "collect": col_key, "augment": aug_key}
+                legacy = {"job": job, "collect": col_key, "augment": aug_key}
                 if m.synthesizer == "nerf":
                     # The NeRF set is made from the fields: their settings decide this policy's data too. (No
                     # legacy key here: a policy cached without them may have been trained on other fields.)
@@ -473,7 +476,7 @@ def run_experiment(
         """The DAgger job of one seed, or None when cached."""
         unit = policy_dir(m, seed)
         dg = config.get("dagger", {"rounds": 1, "episodes_per_round": 10})
-        key = {"dagger": dg, "train": _keyed(tr, train_device), "collect": col, "seed": seed}
+        key = {"dagger": dg, "train": _keyed(tr, train_device), "collect": col_key, "seed": seed}
         if cache.done("train", unit, key) is not None:
             return None
         # Round 0 of DAgger is the plain BC policy of the same seed when this run trained one.

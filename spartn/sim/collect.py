@@ -56,6 +56,22 @@ def episode_objects(objects: list[ObjectSpec], episodes: int, seed: int) -> list
     return [objects[perm[i % len(objects)]] for i in range(episodes)]
 
 
+def code_fingerprint() -> str:
+    """sha256 (16 hex) of what a collected dataset depends on besides its arguments: the simulator's sources
+    (``spartn/sim/*.py``, ``spartn/geometry.py``) and the installed pybullet. The experiment runner keys its
+    collect stage with it, so a run never reuses demos made by other simulator code (a reused collect of older
+    code is one way a result stops being reproducible)."""
+    import hashlib
+    from importlib import metadata
+
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256(metadata.version("pybullet").encode())
+    for path in sorted((root / "sim").glob("*.py")) + [root / "geometry.py"]:
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
 def run_expert_episode(scene, expert, obj: ObjectSpec, scene_seed: int, dart_rng: np.random.Generator | None,
                        depth: bool = False, name: str = "demo_0") -> Demo:
     """One expert demonstration (optionally DART-noised) as a :class:`spartn.data.Demo`.

@@ -236,6 +236,51 @@ def test_a_changed_setting_reruns_exactly_the_stages_downstream_of_it(tmp_path, 
     assert rerun() == set()
 
 
+def test_other_simulator_code_recollects_and_only_changed_demos_rerun_the_rest(tmp_path, monkeypatch):
+    """The collect is keyed by the simulator's code (a run never reuses demos made by other code), and every later
+    stage by the demos' bytes: new code that collects the same bytes reruns the collect only, new code that
+    collects other demos reruns everything."""
+    import spartn.sim.collect
+
+    calls: list = []
+    _fake_stages(monkeypatch, calls)
+    overrides = ["collect.dart_episodes=1", "methods.run=['bc','ha']", "experiment.workers=1"]
+
+    def rerun() -> set:
+        calls.clear()
+        run_experiment("quick", tmp_path / "run", overrides=overrides, quiet=True)
+        return {c for c in calls if c[0] != "report"}
+
+    collects = {("collect", "demos.hdf5"), ("collect", "dart.hdf5")}
+    downstream = {("augment", "homography"), ("train", "bc"), ("train", "ha"), ("eval", "bc"), ("eval", "ha")}
+    assert rerun() == collects | downstream
+    assert rerun() == set()
+    monkeypatch.setattr(spartn.sim.collect, "code_fingerprint", lambda: "other-code")
+    assert rerun() == collects  # the same bytes: the later stages stay cached
+    fake = spartn.sim.collect.collect
+
+    def other_demos(objects, episodes, seed, out, **kw):
+        path = fake(objects, episodes, seed, out, **kw)
+        path.write_text(path.read_text() + " changed")
+        return path
+
+    monkeypatch.setattr(spartn.sim.collect, "collect", other_demos)
+    monkeypatch.setattr(spartn.sim.collect, "code_fingerprint", lambda: "third-code")
+    assert rerun() == collects | downstream
+
+
+def test_the_simulator_fingerprint_follows_its_sources(tmp_path, monkeypatch):
+    from pathlib import Path
+
+    import spartn.sim.collect as collect_mod
+
+    a = collect_mod.code_fingerprint()
+    assert a == collect_mod.code_fingerprint() and len(a) == 16
+    real = Path.read_bytes
+    monkeypatch.setattr(Path, "read_bytes", lambda self: real(self) + (b"#" if self.name == "expert.py" else b""))
+    assert collect_mod.code_fingerprint() != a
+
+
 def test_devices_key_only_what_they_change_and_the_cpu_keys_as_before(tmp_path, monkeypatch):
     """`nerf.device` decides the fields and what is made from them; `train.device` every policy. The CPU keys like a
     profile written before devices existed, so existing caches stay valid. Every job gets its device."""
