@@ -15,9 +15,10 @@ import spartn
 ROOT = Path(spartn.__file__).parent
 LIBRARY = ("spartn.data", "spartn.poses", "spartn.nerf", "spartn.augment", "spartn.policy")
 #: What a user with real demonstrations must never load by importing a library stage.
-FORBIDDEN = ("pybullet", "spartn.sim", "spartn.cli", "spartn.bench", "spartn.eval", "spartn.experiments", "ray")
+FORBIDDEN = ("pybullet", "spartn.sim", "spartn.envs", "spartn.cli", "spartn.bench", "spartn.eval", "spartn.experiments",
+             "ray", "robosuite", "mujoco")
 #: Layers above the library stages, which no library module may import, at module level or inside a function.
-ABOVE = ("spartn.sim", "spartn.eval", "spartn.bench", "spartn.experiments", "spartn.cli")
+ABOVE = ("spartn.sim", "spartn.envs", "spartn.eval", "spartn.bench", "spartn.experiments", "spartn.cli")
 #: The one sanctioned exception: the oracle synthesizer (DESIGN §4, "synthesizers (nerf | homography | oracle)")
 #: renders with the simulator, imported inside its ``fit`` only when a benchmark demo asks for it.
 ALLOWED = {("spartn.augment.synthesizers", "spartn.sim.scene"),
@@ -93,7 +94,8 @@ def _under(module: str, prefixes) -> bool:
 def test_library_stage_imports_nothing_above_it(stage):
     """A fresh interpreter imports the stage; neither the simulator, nor the CLI, nor Ray comes along."""
     code = (f"import sys, json; import {stage}; "
-            f"print(json.dumps(sorted(m for m in sys.modules if m.split('.')[0] in ('pybullet', 'ray', 'spartn'))))")
+            f"print(json.dumps(sorted(m for m in sys.modules if m.split('.')[0] in "
+            f"('pybullet', 'ray', 'robosuite', 'mujoco', 'spartn'))))")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
                           cwd=ROOT.parent)
     assert proc.returncode == 0, proc.stderr
@@ -121,3 +123,14 @@ def test_graph_parser_sees_lazy_imports_and_cycles():
     assert "spartn.experiments.cache" in graph["spartn.experiments.report"]  # imported inside a function
     assert find_cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
     assert find_cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_external_simulator_adapter_stays_beside_the_benchmark():
+    """``spartn.envs`` (robosuite, issue 25) is a simulator stage beside ``spartn.sim``: it builds on geometry and
+    data only, so it neither needs PyBullet nor is needed by the PyBullet benchmark."""
+    graph = import_graph()
+    envs = {m for m in graph if _under(m, ("spartn.envs",))}
+    assert "spartn.envs.robosuite" in envs
+    wrong = sorted((m, d) for m in envs for d in graph[m]
+                   if _under(d, ("spartn.sim", "spartn.eval", "spartn.bench", "spartn.experiments", "spartn.cli")))
+    assert wrong == []

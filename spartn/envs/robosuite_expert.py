@@ -1,0 +1,237 @@
+"""A scripted expert for robosuite's Lift and PickPlaceCan (issue 25), and the demonstrations τ it records
+(Algorithm 1, line 1) in our dataset layout.
+
+The expert is a function of the simulator state alone (object pose, hand pose, finger width, robosuite's own grasp
+test), with no memory, so DART and DAgger can ask it for a label at any visited state:
+
+* not holding the object: go to a pre-grasp pose 10 cm above it, fingers open, with the top-down grasp whose yaw
+  needs the least rotation from the current hand (the cube's four faces, the can's any yaw); once on that line
+  (above, aligned), descend to the grasp; at the grasp, close. Closed on nothing: open and back up.
+* holding it: Lift raises it (success: cube 4 cm above the table); PickPlaceCan raises it clear of the bins,
+  carries it above its quadrant of the target bin, lowers it and opens (success: the can in that quadrant and the
+  hand away from it).
+
+Each step's label is the SE(3) step towards the current goal, at most ``max_pos`` / ``max_rot`` (inside the action
+bounds of DESIGN §2), rotation about one axis. The start pose of every episode is tilted and off to a side
+(:class:`~spartn.envs.robosuite.RobosuiteConfig`), so the demos turn the hand by tens of degrees on the way.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from spartn.data import DatasetMeta, Demo
+from spartn.geometry import GRIPPER_CLOSE, GRIPPER_OPEN, clip_action, encode_action, invert, make_pose
+
+STANDOFF = 0.10
+#: On the approach line: horizontal offset and rotation from the pre-grasp that still count as "above, aligned".
+ON_LINE_XY = 0.01
+ON_LINE_ROT = 0.10
+#: At the grasp: where closing the fingers is the label.
+AT_GRASP_XY = 0.01
+AT_GRASP_Z = 0.012
+AT_GRASP_ROT = 0.15
+#: Finger width (m) below which the fingers closed on nothing.
+CLOSED_EMPTY = 0.01
+MAX_STEP_POS = 0.05
+MAX_STEP_ROT = 0.40
+#: Lift: raise the cube this high above its start (robosuite's success: 4 cm above the table).
+LIFT_HEIGHT = 0.10
+#: PickPlaceCan: carry height above the bins, release height of the grip site above the bin floor, and how close
+#: (horizontally) to the quadrant's centre the can must be before it is lowered.
+CARRY_Z = 0.20
+RELEASE_Z = 0.12
+OVER_TARGET_XY = 0.015
+#: Where in its quadrant the can is released: this far in from the quadrant's corner nearest the robot on each
+#: axis. The quadrant's centre (robosuite's ``target_bin_placements``) is at the edge of the Panda's reach with
+#: the hand pointing down; any point of the quadrant counts.
+RELEASE_INSET = 0.06
+
+
+def step_towards(T_ee_target: np.ndarray, max_pos: float = MAX_STEP_POS, max_rot: float = MAX_STEP_ROT):
+    """The relative action ``T_ee_eedes`` covering 1/n of the straight SE(3) path to ``T_ee_target`` (4, 4):
+    n = ⌈max(|t| / max_pos, |θ| / max_rot)⌉ ≥ 1, translation and rotation vector both scaled by 1/n."""
+    t = T_ee_target[:3, 3]
+    rotvec = Rotation.from_matrix(T_ee_target[:3, :3]).as_rotvec()
+    n = max(1, int(np.ceil(max(np.linalg.norm(t) / max_pos, np.linalg.norm(rotvec) / max_rot) - 1e-9)))
+    return make_pose(Rotation.from_rotvec(rotvec / n).as_matrix(), t / n)
+
+
+def top_down(yaw: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) hand rotations with the approach axis (+z) straight down and EE +x at ``yaw`` in the table."""
+    yaw = np.asarray(yaw, dtype=np.float64)
+    x = np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)], axis=-1)
+    z = np.broadcast_to(np.array([0.0, 0.0, -1.0]), x.shape)
+    return np.stack([x, np.cross(z, x), z], axis=-1)
+
+
+class RobosuiteExpert:
+    """``act(scene) -> (7,)`` normalised action for a :class:`~spartn.envs.robosuite.RobosuiteScene`."""
+
+    def reset(self) -> None:  # stateless; the collectors call it
+        pass
+
+    # ------------------------------------------------------------------ the grasp
+    def grasp_pose(self, scene) -> np.ndarray:
+        """``T_world_grasp`` (4, 4): top-down at the object's centre, the yaw needing the least hand rotation."""
+        T_obj = scene.object_pose()
+        if scene.config.task == "Lift":  # the fingers on two opposite faces: four yaws
+            x_obj = T_obj[:3, 0]
+            yaws = np.arctan2(x_obj[1], x_obj[0]) + np.pi / 2 * np.arange(4)
+        else:  # the can is round: any yaw
+            yaws = np.linspace(-np.pi, np.pi, 72, endpoint=False)
+        R = top_down(yaws)
+        R_ee = scene.ee_pose()[:3, :3]
+        angle = Rotation.from_matrix(np.einsum("ji,gjk->gik", R_ee, R)).magnitude()
+        return make_pose(R[int(np.argmin(angle))], T_obj[:3, 3])
+
+    # ------------------------------------------------------------------ acting
+    def target(self, scene) -> tuple[np.ndarray, float]:
+        """(``T_world_goal`` (4, 4), gripper command) at the current state: the phase logic of the module."""
+        T_ee = scene.ee_pose()
+        if scene.is_grasping():
+            return self._carry(scene, T_ee)
+        T_grasp = self.grasp_pose(scene)
+        T_pre = T_grasp.copy()
+        T_pre[2, 3] += STANDOFF
+        off = T_ee[:3, 3] - T_grasp[:3, 3]
+        rot = float(Rotation.from_matrix(T_ee[:3, :3].T @ T_grasp[:3, :3]).magnitude())
+        xy = float(np.linalg.norm(off[:2]))
+        if xy < AT_GRASP_XY and abs(off[2]) < AT_GRASP_Z and rot < AT_GRASP_ROT:
+            if scene.gripper_width() < CLOSED_EMPTY:  # closed on nothing: open, back up
+                return T_pre, GRIPPER_OPEN
+            return T_ee, GRIPPER_CLOSE
+        if xy < ON_LINE_XY and rot < ON_LINE_ROT and -AT_GRASP_Z < off[2] < STANDOFF + 0.02:
+            return T_grasp, GRIPPER_OPEN
+        return T_pre, GRIPPER_OPEN
+
+    def _carry(self, scene, T_ee: np.ndarray) -> tuple[np.ndarray, float]:
+        goal = T_ee.copy()
+        if scene.config.task == "Lift":
+            goal[2, 3] = scene.start_object_pose()[2, 3] + LIFT_HEIGHT
+            return goal, GRIPPER_CLOSE
+        env = scene.env
+        bin_z = float(env.bin2_pos[2])
+        target_xy = self.release_xy(scene)
+        goal[:3, :3] = top_down(np.arctan2(T_ee[1, 0], T_ee[0, 0]))  # level the hand, keep its yaw
+        far = np.linalg.norm(T_ee[:2, 3] - target_xy) > OVER_TARGET_XY
+        if far and T_ee[2, 3] < bin_z + CARRY_Z - 0.03:  # first up, clear of the bin walls
+            goal[2, 3] = bin_z + CARRY_Z
+        elif far:
+            goal[:2, 3], goal[2, 3] = target_xy, bin_z + CARRY_Z
+        elif T_ee[2, 3] > bin_z + RELEASE_Z + 0.01:
+            goal[:2, 3], goal[2, 3] = target_xy, bin_z + RELEASE_Z
+        else:  # over the quadrant, low enough: let go
+            return goal, GRIPPER_OPEN
+        return goal, GRIPPER_CLOSE
+
+    @staticmethod
+    def release_xy(scene) -> np.ndarray:
+        """(2,) where the can is let go: ``RELEASE_INSET`` inside the corner of its target quadrant nearest the
+        robot (the quadrant is ``target_bin_placements`` ± a quarter bin on each axis)."""
+        env = scene.env
+        centre = env.target_bin_placements[env.object_id][:2]
+        half = np.asarray(env.bin_size[:2]) / 4.0
+        base = scene.robot_base()[:2]
+        corner = centre - half * np.sign(centre - base)
+        return corner + RELEASE_INSET * np.sign(centre - corner)
+
+    def act(self, scene) -> np.ndarray:
+        """The normalised, clipped 7-D action (DESIGN §2) at the scene's current state."""
+        T_goal, g = self.target(scene)
+        rel = step_towards(invert(scene.ee_pose()) @ T_goal)
+        return clip_action(encode_action(rel, g, scene.action_scale))[0]
+
+
+def run_expert_episode(scene, expert, seed: int, images: bool = True, name: str = "demo_0") -> Demo:
+    """One expert demonstration from ``scene.reset(seed)`` as a :class:`spartn.data.Demo` (images (N, H, W, 3),
+    ``T_world_ee`` (N, 4, 4), normalised actions (N, 7), gripper_qpos (N, 2)). ``images=False`` skips rendering
+    (for measuring the expert's success rate); the images are then zeros."""
+    scene.reset(seed)
+    expert.reset()
+    frames, poses, actions, qpos = [], [], [], []
+    done = False
+    while not done:
+        if images:
+            image, T_world_ee = scene.observe()
+        else:
+            image, T_world_ee = None, scene.ee_pose()
+        action = expert.act(scene)
+        frames.append(image)
+        poses.append(T_world_ee)
+        actions.append(action)
+        qpos.append(scene.gripper_qpos())
+        done = scene.step(action)
+    n, H, W = len(actions), scene.config.height, scene.config.width
+    frames = np.stack(frames) if images else np.zeros((n, H, W, 3), np.uint8)
+    rewards = np.zeros(n)
+    rewards[-1] = float(scene.success)
+    return Demo(name=name, images=frames, T_world_ee=np.stack(poses), actions=np.stack(actions),
+                gripper_qpos=np.stack(qpos), rewards=rewards, dones=np.arange(n) == n - 1,
+                object=scene.config.task, success=bool(scene.success), attrs={"scene": scene.scene_attrs()})
+
+
+def dataset_meta(scene) -> DatasetMeta:
+    """The file-level record (DESIGN §3) of demos from ``scene``: camera, gripper mask, action scale, env_args."""
+    return DatasetMeta(camera=scene.camera_info(), gripper_mask=scene.gripper_mask(),
+                       action_scale=np.asarray(scene.action_scale), env_args=scene.env_args())
+
+
+def random_action(rng: np.random.Generator) -> np.ndarray:
+    """A uniformly random normalised action (the random baseline of issue 25's targets)."""
+    return rng.uniform(-1.0, 1.0, 7)
+
+
+__all__ = ["RobosuiteExpert", "dataset_meta", "random_action", "run_expert_episode", "step_towards", "top_down"]
+
+
+def episode_seed(seed: int, i: int) -> int:
+    """The scene seed of episode ``i`` of a run seeded ``seed`` (from (seed, i) only)."""
+    return int(np.random.SeedSequence([int(seed), int(i)]).generate_state(1)[0])
+
+
+def success_rate(task: str, episodes: int, seed: int = 0, policy: str = "expert", log=None) -> dict:
+    """Closed-loop success of the scripted expert (or of uniformly random actions, ``policy="random"``) over
+    ``episodes`` episodes, no images rendered. Returns ``{"task", "policy", "episodes", "successes", "rate",
+    "mean_steps", "seconds"}``."""
+    import time
+
+    from spartn.envs.robosuite import RobosuiteConfig, RobosuiteScene
+
+    if policy not in ("expert", "random"):
+        raise ValueError(f"policy must be expert | random, got {policy!r}")
+    start = time.time()
+    expert, rng = RobosuiteExpert(), np.random.default_rng([seed, 2])
+    successes, steps = 0, []
+    with RobosuiteScene(RobosuiteConfig(task=task)) as scene:
+        for i in range(episodes):
+            if policy == "expert":
+                demo = run_expert_episode(scene, expert, episode_seed(seed, i), images=False)
+                ok, n = bool(demo.success), len(demo)
+            else:
+                scene.reset(episode_seed(seed, i))
+                while not scene.step(random_action(rng)):
+                    pass
+                ok, n = scene.success, scene.num_steps
+            successes += ok
+            steps.append(n)
+            if log is not None:
+                log(f"{task} {policy} episode {i}: success={ok} steps={n}")
+    return {"task": task, "policy": policy, "episodes": episodes, "successes": successes,
+            "rate": successes / max(episodes, 1), "mean_steps": float(np.mean(steps)) if steps else 0.0,
+            "seconds": round(time.time() - start, 1)}
+
+
+if __name__ == "__main__":  # python -m spartn.envs.robosuite_expert --task Lift --episodes 20
+    import argparse
+    import json
+
+    parser = argparse.ArgumentParser(description="Success rate of the robosuite scripted expert (issue 25).")
+    parser.add_argument("--task", default="Lift", choices=["Lift", "PickPlaceCan"])
+    parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--policy", default="expert", choices=["expert", "random"])
+    args = parser.parse_args()
+    result = success_rate(args.task, args.episodes, args.seed, args.policy, log=lambda m: print(m, flush=True))
+    print(json.dumps(result))

@@ -1,0 +1,73 @@
+"""The robosuite adapter's pure parts (run without robosuite): our relative action → OSC_POSE delta, the start
+pose's look-at, the expert's top-down grasp frames."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from spartn.envs.robosuite import OSC_OUTPUT_MAX, look_at, osc_pose_delta
+from spartn.envs.robosuite_expert import step_towards, top_down
+from spartn.geometry import decode_action, encode_action, make_pose, pose_from_vector
+
+
+def osc_goal(T_world_ee, delta, output_max=OSC_OUTPUT_MAX):
+    """robosuite's OSC goal from a delta (``input_ref_frame="world"``, goal from the achieved pose), as its
+    ``compute_goal_pos`` / ``compute_goal_ori`` define it: p + s·a, Exp(s·a_r) @ R."""
+    s = np.asarray(output_max)
+    R = Rotation.from_rotvec(s[3:] * delta[3:]).as_matrix() @ T_world_ee[:3, :3]
+    return make_pose(R, T_world_ee[:3, 3] + s[:3] * delta[:3])
+
+
+def test_osc_delta_reaches_our_relative_action_in_one_control_step():
+    """A normalised action of DESIGN §2 within the controller's range: the OSC goal is T_world_ee @ T_ee_eedes."""
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        T_world_ee = pose_from_vector(np.concatenate([rng.uniform(-0.5, 0.5, 3), rng.uniform(-np.pi, np.pi, 3)]))
+        T_ee_eedes, _ = decode_action(np.concatenate([rng.uniform(-0.45, 0.45, 6), [-1.0]]))
+        goal = T_world_ee @ T_ee_eedes
+        delta = osc_pose_delta(T_world_ee, goal)
+        assert np.all(np.abs(delta) <= 1.0)
+        np.testing.assert_allclose(osc_goal(T_world_ee, delta), goal, atol=1e-9)
+
+
+def test_osc_delta_shortens_along_the_path_without_bending_it():
+    T_world_ee = pose_from_vector(np.array([0.1, 0.0, 1.0, np.pi, 0.0, 0.3]))
+    goal = T_world_ee @ pose_from_vector(np.array([0.12, -0.03, 0.06, 0.0, 0.9, 0.2]))
+    delta = osc_pose_delta(T_world_ee, goal)
+    assert np.max(np.abs(delta[:3])) == 1.0 and np.max(np.abs(delta[3:])) == 1.0
+    dp = goal[:3, 3] - T_world_ee[:3, 3]
+    dr = Rotation.from_matrix(goal[:3, :3] @ T_world_ee[:3, :3].T).as_rotvec()
+    np.testing.assert_allclose(np.cross(delta[:3] * OSC_OUTPUT_MAX[:3], dp), 0.0, atol=1e-12)
+    np.testing.assert_allclose(np.cross(delta[3:] * OSC_OUTPUT_MAX[3:], dr), 0.0, atol=1e-12)
+    # and the shortened goal is nearer the goal than the start is
+    near = osc_goal(T_world_ee, delta)
+    assert np.linalg.norm(near[:3, 3] - goal[:3, 3]) < np.linalg.norm(dp)
+
+
+def test_look_at_points_the_approach_axis_at_the_target():
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        p, target, roll = rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 3), rng.uniform(-0.8, 0.8)
+        T = look_at(p, target, roll)
+        np.testing.assert_allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-12)
+        assert np.linalg.det(T[:3, :3]) > 0
+        np.testing.assert_allclose(T[:3, 2], (target - p) / np.linalg.norm(target - p), atol=1e-12)
+        if roll == 0.0:
+            assert T[2, 1] >= 0  # EE +y (the wrist camera's side) up
+    T0, T1 = look_at(np.zeros(3), np.array([1.0, 0, -1]), 0.0), look_at(np.zeros(3), np.array([1.0, 0, -1]), 0.5)
+    assert np.isclose(Rotation.from_matrix(T0[:3, :3].T @ T1[:3, :3]).magnitude(), 0.5)
+
+
+def test_top_down_frames_and_expert_steps():
+    R = top_down(np.array([0.0, 0.7, -2.0]))
+    np.testing.assert_allclose(R[:, :, 2], [[0, 0, -1]] * 3, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.det(R), 1.0)
+    np.testing.assert_allclose(R[1, :2, 0], [np.cos(0.7), np.sin(0.7)])
+    target = pose_from_vector(np.array([0.2, -0.05, 0.0, 0.0, 0.0, 1.0]))
+    step = step_towards(target, max_pos=0.05, max_rot=0.4)  # 0.206 m / 0.05 → 5 steps
+    np.testing.assert_allclose(step[:3, 3], target[:3, 3] / 5, atol=1e-12)
+    np.testing.assert_allclose(Rotation.from_matrix(step[:3, :3]).as_rotvec(), [0, 0, 0.2], atol=1e-12)
+    np.testing.assert_allclose(step_towards(step, 0.05, 0.4), step, atol=1e-12)  # within bounds: one step
+    a = encode_action(step, -1.0)
+    assert np.all(np.abs(a) <= 1.0)

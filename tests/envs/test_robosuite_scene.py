@@ -1,0 +1,107 @@
+"""robosuite's Lift through our interface (issue 25): camera model checked by projection, oracle view, gripper
+mask, the relative action on OSC_POSE, success, and demos in our dataset layout. Skipped without the
+``[robosuite]`` extra (CI does not install MuJoCo)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("robosuite")
+
+from spartn.data import load_demos, validate, write_demos  # noqa: E402
+from spartn.envs.robosuite import RobosuiteConfig, RobosuiteScene, look_at, pose_error  # noqa: E402
+from spartn.envs.robosuite_expert import RobosuiteExpert, dataset_meta, run_expert_episode  # noqa: E402
+from spartn.geometry import encode_action, invert, pose_from_vector  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def scene():
+    with RobosuiteScene(RobosuiteConfig(task="Lift", height=64, width=80)) as s:
+        s.reset(seed=3)
+        yield s
+
+
+def project(K, T_world_cam, p_world):
+    p_cam = invert(T_world_cam) @ np.append(p_world, 1.0)
+    uv = K @ p_cam[:3]
+    return uv[:2] / uv[2]
+
+
+def cube_centroid(scene, seg) -> np.ndarray:
+    """(u, v) of the cube's pixels' centre, pixel i spanning [i, i + 1) (K's convention)."""
+    cube = scene.env.sim.model.geom_name2id("cube_g0_vis")
+    v, u = np.nonzero(seg == cube)
+    assert len(u) > 10, "the cube should be in view"
+    return np.array([u.mean() + 0.5, v.mean() + 0.5])
+
+
+def test_T_ee_cam_is_rigid_and_K_projects_the_cube_where_it_is_seen(scene):
+    """The cube's centre projects through K and ``T_world_ee @ T_ee_cam`` onto its segmentation's centroid, before
+    and after a turn of the hand that moves it across the image by > 10 px (a flipped, mirrored or mis-mounted
+    camera model would miss by about that much)."""
+    cam = scene.camera_info()
+    uvs = []
+    for turn in (None, np.array([0.0, 0.0, 0.0, 0.3, -0.3, 0.0])):
+        if turn is not None:
+            scene.step(encode_action(pose_from_vector(turn), -1.0, scene.action_scale))
+        T_world_ee = scene.ee_pose()
+        np.testing.assert_allclose(invert(T_world_ee) @ scene._camera_pose(), scene.T_ee_cam, atol=1e-9)
+        uv = project(cam.K, T_world_ee @ cam.T_ee_cam, scene.object_pose()[:3, 3])
+        seen = cube_centroid(scene, scene.segmentation())
+        assert np.linalg.norm(uv - seen) < 1.0, (uv, seen)
+        uvs.append(uv)
+    assert np.linalg.norm(uvs[1] - uvs[0]) > 10
+
+
+def test_oracle_view_hides_the_robot_and_matches_the_observation_elsewhere(scene):
+    image, T_world_ee = scene.observe()
+    mask = scene.gripper_mask()
+    assert 0.05 < mask.mean() < 0.5 and mask[-1].any() and not mask[0].any()  # the hand at the bottom
+    oracle = scene.render_wrist(T_world_ee @ scene.T_ee_cam)
+    assert oracle.shape == image.shape and oracle.dtype == np.uint8
+    diff = np.abs(oracle.astype(int) - image.astype(int)).max(axis=-1)
+    assert (diff[~mask] <= 2).mean() > 0.995
+    assert diff[mask].mean() > 20  # the hand is gone: table where it was
+    # the oracle renders any pose: a camera 25 cm above the cube, looking at a point 4 cm beside it
+    cube = scene.object_pose()[:3, 3]
+    T_world_cam = look_at(cube + np.array([0.05, 0.0, 0.25]), cube + np.array([0.0, 0.08, 0.0]), 0.3)
+    rgb = scene.render_wrist(np.stack([T_world_cam, T_world_cam]))
+    assert rgb.shape == (2, 64, 80, 3)
+    red = (rgb[0, ..., 0] > 120) & (rgb[0, ..., 1] < 80) & (rgb[0, ..., 2] < 80)  # the red cube
+    v, u = np.nonzero(red)
+    seen = np.array([u.mean() + 0.5, v.mean() + 0.5])
+    uv = project(scene.K, T_world_cam, cube)
+    assert np.linalg.norm(uv - np.array([40, 32])) > 8
+    assert np.linalg.norm(uv - seen) < 1.5, (uv, seen)
+    np.testing.assert_array_equal(scene.observe()[0], image)  # rendering the oracle changed nothing
+
+
+def test_relative_action_moves_the_hand_in_its_own_frame(scene):
+    T_ee_eedes = pose_from_vector(np.array([0.03, -0.02, 0.02, 0.0, 0.0, 0.25]))
+    T0 = scene.ee_pose()
+    scene.step(encode_action(T_ee_eedes, -1.0, scene.action_scale))
+    pos_err, rot_err = pose_error(scene.ee_pose(), T0 @ T_ee_eedes)
+    # 4.1 cm and 0.25 rad asked in the hand's frame; one step of ≤ 10 OSC control steps gets within a few mm
+    # (a world-frame or inverted mapping would miss by centimetres)
+    assert pos_err < 0.008 and rot_err < 0.04
+
+
+def test_expert_demos_lift_the_cube_and_round_trip_through_our_dataset_layout(tmp_path):
+    with RobosuiteScene(RobosuiteConfig(task="Lift", height=48, width=48)) as s:
+        expert = RobosuiteExpert()
+        demos = [run_expert_episode(s, expert, seed, name=f"demo_{i}") for i, seed in enumerate((0, 1))]
+        meta = dataset_meta(s)
+    for d in demos:
+        # success is robosuite's own _check_success (the cube 4 cm above the table), ended on
+        assert d.success and d.actions[-1, 6] == 1.0 and d.actions[0, 6] == -1.0 and len(d) < 20
+        assert pose_error(d.T_world_ee[0], d.T_world_ee[-1])[1] > 0.3  # the start is tilted: real rotation
+    path = write_demos(tmp_path / "lift.hdf5", demos, meta)
+    summary = validate(path, kind="demonstrations")
+    assert summary["demos"] == 2 and summary["success_rate"] == 1.0
+    assert (summary["height"], summary["width"]) == (48, 48)
+    back, back_meta = load_demos(path)
+    np.testing.assert_array_equal(back[0].images, demos[0].images)
+    np.testing.assert_allclose(back[1].T_world_ee, demos[1].T_world_ee, atol=1e-6)
+    np.testing.assert_allclose(back_meta.camera.T_ee_cam, meta.camera.T_ee_cam)
+    np.testing.assert_array_equal(back_meta.gripper_mask, meta.gripper_mask)
