@@ -42,6 +42,8 @@ from spartn.geometry import DEFAULT_ACTION_SCALE, decode_action, invert, make_po
 
 #: The tasks adapted, robosuite's environment names. ``object`` is the body the expert grasps.
 TASKS = ("Lift", "PickPlaceCan")
+#: Episode caps, about twice the expert's longest episodes we measured (Lift 7–11 steps, PickPlaceCan 24–32).
+MAX_STEPS = {"Lift": 40, "PickPlaceCan": 60}
 CAMERA = "robot0_eye_in_hand"
 #: MuJoCo camera axes (looks along −z, +y up) → OpenCV's (+z forward, +y down), on the right.
 MJ_TO_CV = np.diag([1.0, -1.0, -1.0, 1.0])
@@ -67,7 +69,7 @@ class RobosuiteConfig:
     #: command by 0.2 a control step, so −1 → +1 takes 10).
     gripper_steps: int = 10
     action_scale: list = field(default_factory=lambda: DEFAULT_ACTION_SCALE.tolist())
-    max_steps: int = 40
+    max_steps: int | None = None  # None: the task's MAX_STEPS
     #: Start pose (GA-DDPG's ``_sample_ef``, DESIGN §5): distance from the object, polar angle from the vertical,
     #: azimuth around the object → robot-base direction, roll about the viewing axis.
     start_radius: tuple[float, float] = (0.15, 0.30)
@@ -164,6 +166,8 @@ class RobosuiteScene:
         self.config = config or RobosuiteConfig()
         if self.config.task not in TASKS:
             raise ValueError(f"unknown robosuite task {self.config.task!r}: {' | '.join(TASKS)}")
+        if self.config.max_steps is None:
+            self.config.max_steps = MAX_STEPS[self.config.task]
         default_egl()
         import robosuite
         from robosuite.controllers import load_composite_controller_config

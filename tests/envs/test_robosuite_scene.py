@@ -105,3 +105,18 @@ def test_expert_demos_lift_the_cube_and_round_trip_through_our_dataset_layout(tm
     np.testing.assert_allclose(back[1].T_world_ee, demos[1].T_world_ee, atol=1e-6)
     np.testing.assert_allclose(back_meta.camera.T_ee_cam, meta.camera.T_ee_cam)
     np.testing.assert_array_equal(back_meta.gripper_mask, meta.gripper_mask)
+
+
+def test_pick_place_can_expert_from_a_tilted_start_and_seeded_resets():
+    """The same seed gives the same episode; the expert, asked at every visited state, puts the can in its bin
+    (robosuite's own _check_success), turning the hand on the way."""
+    with RobosuiteScene(RobosuiteConfig(task="PickPlaceCan", height=32, width=32)) as s:
+        s.reset(seed=5)
+        first = (s.ee_pose(), s.object_pose())
+        s.reset(seed=6)
+        assert pose_error(first[1], s.object_pose())[0] > 1e-3
+        demo = run_expert_episode(s, RobosuiteExpert(), seed=5, images=False)
+        np.testing.assert_allclose(demo.T_world_ee[0], first[0], atol=1e-9)
+        assert demo.success and s.env._check_success()
+        assert pose_error(demo.T_world_ee[0], demo.T_world_ee[-1])[1] > 0.2
+        assert (demo.actions[:, 6] > 0).any() and demo.actions[-1, 6] < 0  # closed to carry, opened to release
