@@ -285,21 +285,44 @@ class RobosuiteScene:
         return look_at(center + r * d, center, roll)
 
     def _drive_to_start(self, rng: np.random.Generator) -> np.ndarray:
-        """Teleport the arm to the first sampled start pose the IK reaches (else the closest), then hold it for a
-        few control steps with the fingers opening. Returns the start ``T_world_ee``."""
+        """Teleport the arm to the first sampled start pose that the IK reaches inside the joint limits' margin and
+        from which a top-down hand above the object (at one of four yaws) is reachable too; else to the closest
+        candidate. Then hold it for a few control steps with the fingers opening. Returns the start ``T_world_ee``.
+        """
+        from spartn.envs.robosuite_expert import STANDOFF, top_down
+
+        cfg = self.config
         best, best_q = np.inf, None
         q_home = self.env.sim.data.qpos[self._robot._ref_joint_pos_indexes].copy()
-        for _ in range(self.config.start_candidates):
+        above = self.object_pose()[:3, 3] + np.array([0.0, 0.0, STANDOFF])
+        for _ in range(cfg.start_candidates):
             target = self._start_pose(rng)
             err = self._teleport(target, q_home)
             cost = err[0] + 0.1 * err[1]
             if cost < best:
                 best, best_q = cost, self.env.sim.data.qpos[self._robot._ref_joint_pos_indexes].copy()
-            if err[0] < 2 * self.config.settle_pos and err[1] < 2 * self.config.settle_rot:
-                break
+            if err[0] < 2 * cfg.settle_pos and err[1] < 2 * cfg.settle_rot:
+                yaw = np.arctan2(target[1, 0], target[0, 0]) + np.pi / 2 * np.arange(4)
+                if any(self.ik_reachable(make_pose(R, above)) for R in top_down(yaw)):
+                    best_q = self.env.sim.data.qpos[self._robot._ref_joint_pos_indexes].copy()
+                    break
         self._set_arm(best_q)
-        self._servo(self.ee_pose(), -1.0, self.config.gripper_steps, min_steps=self.config.gripper_steps)
+        self._servo(self.ee_pose(), -1.0, cfg.gripper_steps, min_steps=cfg.gripper_steps)
         return self.ee_pose()
+
+    def ik_reachable(self, T_world_ee: np.ndarray, tol_pos: float = 0.005, tol_rot: float = 0.05) -> bool:
+        """Whether the IK, started from the current joints and kept inside the joint-limit margin, reaches
+        ``T_world_ee``. The arm is put back where it was (joints, velocities, MuJoCo's derived quantities)."""
+        import mujoco
+
+        sim = self.env.sim
+        qpos, qvel = sim.data.qpos.copy(), sim.data.qvel.copy()
+        try:
+            err = self._teleport(T_world_ee, qpos[self._robot._ref_joint_pos_indexes])
+        finally:
+            sim.data.qpos[:], sim.data.qvel[:] = qpos, qvel
+            mujoco.mj_forward(sim.model._model, sim.data._data)
+        return err[0] < tol_pos and err[1] < tol_rot
 
     def _set_arm(self, q: np.ndarray) -> None:
         import mujoco
@@ -309,17 +332,22 @@ class RobosuiteScene:
         sim.data.qvel[self._robot._ref_joint_vel_indexes] = 0.0
         mujoco.mj_forward(sim.model._model, sim.data._data)
 
-    def _teleport(self, T_world_ee: np.ndarray, q0: np.ndarray, iters: int = 200, damping: float = 0.05):
-        """Damped least-squares IK on the arm joints from ``q0`` (MuJoCo's site Jacobian), joints left at the
-        solution. Returns the residual (position m, rotation rad)."""
+    def _teleport(self, T_world_ee: np.ndarray, q0: np.ndarray, iters: int = 200, damping: float = 0.05,
+                  margin: float = 0.15):
+        """Damped least-squares IK on the arm joints from ``q0`` (MuJoCo's site Jacobian), joints kept ``margin``
+        rad inside their limits and left at the solution. Returns the residual (position m, rotation rad).
+
+        The margin matters: a start at a joint limit (wrist joint 6 at 3.75 rad) left the OSC, which knows no
+        limits, pushing into it for the rest of the episode (3 of 100 Lift episodes stuck before it)."""
         import mujoco
 
         sim = self.env.sim
         m, d = sim.model._model, sim.data._data
         qi, vi = self._robot._ref_joint_pos_indexes, self._robot._ref_joint_vel_indexes
         lo, hi = m.jnt_range[self._robot._ref_joint_indexes].T
+        lo, hi = lo + margin, hi - margin
         jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-        q = np.asarray(q0, dtype=np.float64).copy()
+        q = np.clip(np.asarray(q0, dtype=np.float64), lo, hi)
         for _ in range(iters):
             d.qpos[qi] = q
             mujoco.mj_kinematics(m, d)

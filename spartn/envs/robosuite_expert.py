@@ -34,6 +34,8 @@ AT_GRASP_Z = 0.012
 AT_GRASP_ROT = 0.15
 #: Finger width (m) below which the fingers closed on nothing.
 CLOSED_EMPTY = 0.01
+#: Grasp yaws (nearest first) checked for an IK solution inside the joint limits.
+CHECK_IK = 4
 MAX_STEP_POS = 0.05
 MAX_STEP_ROT = 0.40
 #: Lift: raise the cube this high above its start (robosuite's success: 4 cm above the table).
@@ -74,7 +76,11 @@ class RobosuiteExpert:
 
     # ------------------------------------------------------------------ the grasp
     def grasp_pose(self, scene) -> np.ndarray:
-        """``T_world_grasp`` (4, 4): top-down at the object's centre, the yaw needing the least hand rotation."""
+        """``T_world_grasp`` (4, 4): top-down at the object's centre, with the yaw needing the least hand rotation
+        among those whose pre-grasp the IK reaches from the current joints inside the joint limits' margin
+        (``CHECK_IK`` nearest yaws tried; none reachable: the least rotation). Without the IK check the OSC,
+        which knows no joint limits, drove the wrist into one on the way to an unreachable yaw (Lift: 3 of 100
+        episodes stuck)."""
         T_obj = scene.object_pose()
         if scene.config.task == "Lift":  # the fingers on two opposite faces: four yaws
             x_obj = T_obj[:3, 0]
@@ -84,7 +90,12 @@ class RobosuiteExpert:
         R = top_down(yaws)
         R_ee = scene.ee_pose()[:3, :3]
         angle = Rotation.from_matrix(np.einsum("ji,gjk->gik", R_ee, R)).magnitude()
-        return make_pose(R[int(np.argmin(angle))], T_obj[:3, 3])
+        order = np.argsort(angle, kind="stable")
+        for i in order[:CHECK_IK]:
+            T_pre = make_pose(R[i], T_obj[:3, 3] + np.array([0.0, 0.0, STANDOFF]))
+            if scene.ik_reachable(T_pre):
+                return make_pose(R[i], T_obj[:3, 3])
+        return make_pose(R[order[0]], T_obj[:3, 3])
 
     # ------------------------------------------------------------------ acting
     def target(self, scene) -> tuple[np.ndarray, float]:
