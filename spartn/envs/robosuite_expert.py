@@ -22,7 +22,15 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from spartn.data import DatasetMeta, Demo
-from spartn.geometry import GRIPPER_CLOSE, GRIPPER_OPEN, clip_action, encode_action, invert, make_pose
+from spartn.geometry import (
+    GRIPPER_CLOSE,
+    GRIPPER_OPEN,
+    clip_action,
+    decode_action,
+    encode_action,
+    invert,
+    make_pose,
+)
 
 STANDOFF = 0.10
 #: On the approach line: horizontal offset and rotation from the pre-grasp that still count as "above, aligned".
@@ -205,7 +213,9 @@ def episode_seed(seed: int, i: int) -> int:
 def success_rate(task: str, episodes: int, seed: int = 0, policy: str = "expert", log=None) -> dict:
     """Closed-loop success of the scripted expert (or of uniformly random actions, ``policy="random"``) over
     ``episodes`` episodes, no images rendered. Returns ``{"task", "policy", "episodes", "successes", "rate",
-    "mean_steps", "seconds"}``."""
+    "mean_steps", "seconds"}``, and for the expert how much its demos turn the hand (6-DoF motion, issue 25):
+    ``rotation_to_grasp_deg_median`` (from the start to the step the fingers first close) and
+    ``step_rotation_deg_median`` / ``_p90`` (the labels' rotations before that step)."""
     import time
 
     from spartn.envs.robosuite import RobosuiteConfig, RobosuiteScene
@@ -214,12 +224,19 @@ def success_rate(task: str, episodes: int, seed: int = 0, policy: str = "expert"
         raise ValueError(f"policy must be expert | random, got {policy!r}")
     start = time.time()
     expert, rng = RobosuiteExpert(), np.random.default_rng([seed, 2])
-    successes, steps = 0, []
+    successes, steps, to_grasp, per_step = 0, [], [], []
     with RobosuiteScene(RobosuiteConfig(task=task)) as scene:
         for i in range(episodes):
             if policy == "expert":
                 demo = run_expert_episode(scene, expert, episode_seed(seed, i), images=False)
                 ok, n = bool(demo.success), len(demo)
+                closing = np.flatnonzero(demo.actions[:, 6] > 0)
+                k = int(closing[0]) if len(closing) else n - 1
+                R = demo.T_world_ee[:, :3, :3]
+                to_grasp.append(np.degrees(Rotation.from_matrix(R[0].T @ R[k]).magnitude()))
+                if k:
+                    T_rel, _ = decode_action(demo.actions[:k], scene.action_scale)
+                    per_step.extend(np.degrees(Rotation.from_matrix(T_rel[:, :3, :3]).magnitude()))
             else:
                 scene.reset(episode_seed(seed, i))
                 while not scene.step(random_action(rng)):
@@ -229,9 +246,15 @@ def success_rate(task: str, episodes: int, seed: int = 0, policy: str = "expert"
             steps.append(n)
             if log is not None:
                 log(f"{task} {policy} episode {i}: success={ok} steps={n}")
-    return {"task": task, "policy": policy, "episodes": episodes, "successes": successes,
-            "rate": successes / max(episodes, 1), "mean_steps": float(np.mean(steps)) if steps else 0.0,
-            "seconds": round(time.time() - start, 1)}
+    out = {"task": task, "policy": policy, "episodes": episodes, "successes": successes,
+           "rate": successes / max(episodes, 1), "mean_steps": float(np.mean(steps)) if steps else 0.0,
+           "seconds": round(time.time() - start, 1)}
+    if to_grasp:
+        out["rotation_to_grasp_deg_median"] = round(float(np.median(to_grasp)), 1)
+    if per_step:
+        out["step_rotation_deg_median"] = round(float(np.median(per_step)), 1)
+        out["step_rotation_deg_p90"] = round(float(np.percentile(per_step, 90)), 1)
+    return out
 
 
 if __name__ == "__main__":  # python -m spartn.envs.robosuite_expert --task Lift --episodes 20
