@@ -51,6 +51,8 @@ MJ_TO_CV = np.diag([1.0, -1.0, -1.0, 1.0])
 OSC_OUTPUT_MAX = (0.05, 0.05, 0.05, 0.5, 0.5, 0.5)
 #: A geom group MuJoCo does not draw by default (groups 0–2 are drawn): where the oracle view puts the robot.
 HIDDEN_GROUP = 5
+#: Pre-grasp height above the object (the expert's; the start check asks for a reachable hand there).
+STANDOFF = 0.10
 
 
 @dataclass
@@ -135,6 +137,14 @@ def look_at(p_world: np.ndarray, target_world: np.ndarray, roll: float = 0.0) ->
     x = np.cross(y, z)
     R = np.column_stack([x, y, z]) @ Rotation.from_euler("z", roll).as_matrix()
     return make_pose(R, p_world)
+
+
+def top_down(yaw: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) hand rotations with the approach axis (+z) straight down and EE +x at ``yaw`` in the table."""
+    yaw = np.asarray(yaw, dtype=np.float64)
+    x = np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)], axis=-1)
+    z = np.broadcast_to(np.array([0.0, 0.0, -1.0]), x.shape)
+    return np.stack([x, np.cross(z, x), z], axis=-1)
 
 
 def pose_error(T_a: np.ndarray, T_b: np.ndarray) -> tuple[float, float]:
@@ -289,8 +299,6 @@ class RobosuiteScene:
         from which a top-down hand above the object (at one of four yaws) is reachable too; else to the closest
         candidate. Then hold it for a few control steps with the fingers opening. Returns the start ``T_world_ee``.
         """
-        from spartn.envs.robosuite_expert import STANDOFF, top_down
-
         cfg = self.config
         best, best_q = np.inf, None
         q_home = self.env.sim.data.qpos[self._robot._ref_joint_pos_indexes].copy()
@@ -495,4 +503,4 @@ class RobosuiteScene:
         self.close()
 
 
-__all__ = ["TASKS", "RobosuiteConfig", "RobosuiteScene", "look_at", "osc_pose_delta", "pose_error"]
+__all__ = ["TASKS", "RobosuiteConfig", "RobosuiteScene", "look_at", "osc_pose_delta", "pose_error", "top_down"]

@@ -22,6 +22,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from spartn.data import DatasetMeta, Demo
+from spartn.envs.robosuite import STANDOFF, top_down
 from spartn.geometry import (
     GRIPPER_CLOSE,
     GRIPPER_OPEN,
@@ -32,7 +33,6 @@ from spartn.geometry import (
     make_pose,
 )
 
-STANDOFF = 0.10
 #: On the approach line: horizontal offset and rotation from the pre-grasp that still count as "above, aligned".
 ON_LINE_XY = 0.01
 ON_LINE_ROT = 0.10
@@ -66,14 +66,6 @@ def step_towards(T_ee_target: np.ndarray, max_pos: float = MAX_STEP_POS, max_rot
     rotvec = Rotation.from_matrix(T_ee_target[:3, :3]).as_rotvec()
     n = max(1, int(np.ceil(max(np.linalg.norm(t) / max_pos, np.linalg.norm(rotvec) / max_rot) - 1e-9)))
     return make_pose(Rotation.from_rotvec(rotvec / n).as_matrix(), t / n)
-
-
-def top_down(yaw: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) hand rotations with the approach axis (+z) straight down and EE +x at ``yaw`` in the table."""
-    yaw = np.asarray(yaw, dtype=np.float64)
-    x = np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)], axis=-1)
-    z = np.broadcast_to(np.array([0.0, 0.0, -1.0]), x.shape)
-    return np.stack([x, np.cross(z, x), z], axis=-1)
 
 
 class RobosuiteExpert:
@@ -202,7 +194,8 @@ def random_action(rng: np.random.Generator) -> np.ndarray:
     return rng.uniform(-1.0, 1.0, 7)
 
 
-__all__ = ["RobosuiteExpert", "dataset_meta", "random_action", "run_expert_episode", "step_towards", "top_down"]
+__all__ = ["RobosuiteExpert", "dataset_meta", "random_action", "run_expert_episode", "step_towards",
+           "success_rate"]
 
 
 def episode_seed(seed: int, i: int) -> int:
@@ -218,7 +211,7 @@ def success_rate(task: str, episodes: int, seed: int = 0, policy: str = "expert"
     ``step_rotation_deg_median`` / ``_p90`` (the labels' rotations before that step)."""
     import time
 
-    from spartn.envs.robosuite import RobosuiteConfig, RobosuiteScene
+    from spartn.envs.robosuite import RobosuiteConfig, RobosuiteScene  # builds robosuite only when called
 
     if policy not in ("expert", "random"):
         raise ValueError(f"policy must be expert | random, got {policy!r}")

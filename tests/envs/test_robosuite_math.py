@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from spartn.envs.robosuite import OSC_OUTPUT_MAX, look_at, osc_pose_delta
-from spartn.envs.robosuite_expert import step_towards, top_down
+from spartn.envs.robosuite import OSC_OUTPUT_MAX, look_at, osc_pose_delta, top_down
+from spartn.envs.robosuite_expert import step_towards
 from spartn.geometry import decode_action, encode_action, make_pose, pose_from_vector
 
 
