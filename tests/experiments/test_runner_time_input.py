@@ -5,10 +5,12 @@ from __future__ import annotations
 import pytest
 
 import spartn.distributed
+import spartn.sim.collect
 from spartn.eval.dagger import DaggerConfig
 from spartn.experiments import load_profile, run_experiment
 from spartn.experiments.runner import Cache
 from spartn.policy import TrainConfig
+from spartn.sim.collect import code_fingerprint
 
 
 class _Stop(Exception):
@@ -26,9 +28,15 @@ def _jobs(tmp_path, monkeypatch, overrides) -> dict:
         return []
 
     monkeypatch.setattr(spartn.distributed, "map_jobs", fake_map_jobs)
+
+    def no_collect(*args, **kwargs):
+        raise AssertionError("the collect marked done ran anyway: its key no longer matches the runner's")
+
+    monkeypatch.setattr(spartn.sim.collect, "collect", no_collect)
     overrides = ["methods.run=['bc','dagger']", "collect.dart_episodes=0", *overrides]
     config = load_profile("quick", overrides)
-    Cache.mark(tmp_path / "collect", {"collect": config["collect"], "dart": False}, {"demos": 1})
+    key = {"collect": config["collect"], "dart": False, "sim_code": code_fingerprint()}  # the runner's collect key
+    Cache.mark(tmp_path / "collect", key, {"demos": 1})
     with pytest.raises(_Stop):
         run_experiment("quick", tmp_path, overrides, quiet=True)
     return captured
