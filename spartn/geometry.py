@@ -206,3 +206,9 @@ def rotation_angle(R: np.ndarray) -> np.ndarray:
     """Geodesic angle (radians) of (..., 3, 3) rotations, shape (...)."""
     R = np.asarray(R, dtype=np.float64)
     return _rotations(R).magnitude().reshape(R.shape[:-2])
+
+
+def pose_error(T_a: np.ndarray, T_b: np.ndarray) -> tuple[float, float]:
+    """(translation distance m, geodesic rotation angle rad) between two (4, 4) poses."""
+    T_a, T_b = np.asarray(T_a, dtype=np.float64), np.asarray(T_b, dtype=np.float64)
+    return float(np.linalg.norm(T_a[:3, 3] - T_b[:3, 3])), float(rotation_angle(T_a[:3, :3].T @ T_b[:3, :3]))

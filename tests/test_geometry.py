@@ -249,3 +249,14 @@ def test_solve_scale_edges():
     B = np.stack([np.eye(4), g.make_pose(np.eye(3), [0.0, 0.1, 0.0])])
     with pytest.raises(ValueError, match="non-positive"):
         g.solve_scale_and_frame(A, B)
+
+
+def test_pose_error_is_distance_and_geodesic_angle():
+    pose_error = g.pose_error
+
+    T_a = g.make_pose(Rotation.from_euler("z", 0.3).as_matrix(), np.array([1.0, 2.0, 3.0]))
+    T_b = T_a @ g.make_pose(Rotation.from_rotvec([0.0, 0.4, 0.0]).as_matrix(), np.array([0.0, 0.0, 0.0]))
+    T_b[:3, 3] += [0.03, -0.04, 0.0]
+    pos, rot = pose_error(T_a, T_b)
+    assert pos == pytest.approx(0.05) and rot == pytest.approx(0.4)
+    assert pose_error(T_b, T_a) == pytest.approx((pos, rot))

@@ -38,7 +38,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from spartn.data import CameraInfo
-from spartn.geometry import DEFAULT_ACTION_SCALE, decode_action, invert, make_pose
+from spartn.geometry import DEFAULT_ACTION_SCALE, decode_action, invert, make_pose, pose_error
 
 #: The tasks adapted, robosuite's environment names. ``object`` is the body the expert grasps.
 TASKS = ("Lift", "PickPlaceCan")
@@ -145,12 +145,6 @@ def top_down(yaw: np.ndarray) -> np.ndarray:
     x = np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)], axis=-1)
     z = np.broadcast_to(np.array([0.0, 0.0, -1.0]), x.shape)
     return np.stack([x, np.cross(z, x), z], axis=-1)
-
-
-def pose_error(T_a: np.ndarray, T_b: np.ndarray) -> tuple[float, float]:
-    """(translation distance m, geodesic rotation angle rad) between two (4, 4) poses."""
-    R = T_a[:3, :3].T @ T_b[:3, :3]
-    return float(np.linalg.norm(T_a[:3, 3] - T_b[:3, 3])), float(Rotation.from_matrix(R).magnitude())
 
 
 def default_egl() -> None:

@@ -30,9 +30,9 @@ from spartn.geometry import (
     invert,
     make_pose,
     pos_quat_from_pose,
+    pose_error,
     pose_from_pos_quat,
     pose_from_vector,
-    rotation_angle,
 )
 from spartn.sim.objects import ObjectSpec, object_geometry
 
@@ -738,12 +738,6 @@ def look_at_pose(p_world: np.ndarray, target_world: np.ndarray, roll: float = 0.
     y = np.cross(z, x)
     R = np.column_stack([x, y, z]) @ pose_from_vector(np.array([0, 0, 0, 0, 0, roll]))[:3, :3]
     return make_pose(R, p_world)
-
-
-def pose_error(T_a: np.ndarray, T_b: np.ndarray) -> tuple[float, float]:
-    """(translation distance m, geodesic rotation angle rad) between two (4, 4) poses."""
-    d = invert(T_a) @ T_b
-    return float(np.linalg.norm(T_a[:3, 3] - T_b[:3, 3])), float(rotation_angle(d[:3, :3]))
 
 
 __all__ = [
