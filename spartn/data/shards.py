@@ -37,6 +37,12 @@ def digest(key: dict) -> str:
     return hashlib.sha256(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
+def file_digest(path) -> str:
+    """sha256 (hex) of a file's bytes: an artefact's identity in cache keys, whatever its path or mtime."""
+    with open(path, "rb") as f:
+        return hashlib.file_digest(f, "sha256").hexdigest()
+
+
 def prepare_shards(out) -> bool:
     """Before a run: sweep the temp files of killed writers (of ``out`` and in its shard folder) and create the
     folder. Returns True when the folder did not exist (the caller may remove it again on a bad input)."""

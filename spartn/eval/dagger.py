@@ -190,6 +190,10 @@ def dagger(config: DaggerConfig) -> dict:
     identity = {k: v for k, v in cfg.to_dict().items() if k not in ("quiet", "device", "threads", "rounds")}
     identity["expert"] = expert
     rounds, aggregate = _finished_rounds(progress_path, identity, cfg.rounds)
+
+    def save_progress() -> None:
+        write_text(progress_path, json.dumps({"identity": identity, "rounds": rounds}, indent=2))
+
     if rounds:
         ckpt = Path(rounds[-1]["checkpoint"])
     elif cfg.init_policy is not None:
@@ -199,7 +203,7 @@ def dagger(config: DaggerConfig) -> dict:
         ckpt = bc(out / "round_0", None)
     if not rounds:
         rounds.append({"round": 0, "checkpoint": str(ckpt), "dagger_samples": 0, "rollout_success": None})
-        write_text(progress_path, json.dumps({"identity": identity, "rounds": rounds}, indent=2))
+        save_progress()
     for r in range(len(rounds), cfg.rounds + 1):
         policy = Policy.load(ckpt)
         picks, seeds = episode_plan(cfg.seed, r, cfg.episodes_per_round, len(objects))
@@ -219,7 +223,7 @@ def dagger(config: DaggerConfig) -> dict:
         rounds.append({"round": r, "checkpoint": str(ckpt), "dagger_samples": int(sum(len(d) for d in aggregate)),
                        "rollout_success": float(np.mean(success)) if success else None,
                        "episodes": len(success), "aggregate": str(agg_path)})
-        write_text(progress_path, json.dumps({"identity": identity, "rounds": rounds}, indent=2))
+        save_progress()
     final = out / "checkpoint.pt"
     with atomic_path(final) as tmp:
         shutil.copyfile(ckpt, tmp)

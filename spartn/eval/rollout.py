@@ -14,13 +14,15 @@ from __future__ import annotations
 
 import inspect
 import json
+import shutil
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from spartn.atomic import atomic_path, write_text
+from spartn.atomic import atomic_path, sweep_stale, write_text
+from spartn.data.shards import digest, file_digest
 from spartn.sim.objects import ObjectSpec, resolve_objects
 
 
@@ -221,13 +223,10 @@ def trials_dir(out_dir) -> Path:
 def _policy_identity(policy) -> str | None:
     """What a trial's result depends on besides its scene: a checkpoint's sha256, a built-in's name, or None for a
     policy object (whose trials are then not resumable)."""
-    import hashlib
-
     if str(policy) in ("expert", "random"):
         return str(policy)
     if isinstance(policy, str | Path):
-        with open(policy, "rb") as f:
-            return hashlib.file_digest(f, "sha256").hexdigest()
+        return file_digest(policy)
     return None
 
 
@@ -300,8 +299,6 @@ def evaluate(policy, objects, trials: int, seed: int, out_dir, videos: int = 0, 
         for t in range(trials):
             jobs.append((obj.to_dict(), t, trial_seed(seed, obj.name, t), len(jobs) < videos, steps_cap))
     identity = _policy_identity(policy_spec if policy_spec is not None else policy)
-    from spartn.atomic import sweep_stale
-    from spartn.data.shards import digest
 
     def trial_key(job: tuple) -> str | None:
         if identity is None:
@@ -355,8 +352,6 @@ def evaluate(policy, objects, trials: int, seed: int, out_dir, videos: int = 0, 
     })
     write_text(out_dir / "results.json", json.dumps(summary, indent=2))
     if not keep_trials:
-        import shutil
-
         shutil.rmtree(trials_dir(out_dir), ignore_errors=True)
     return summary
 

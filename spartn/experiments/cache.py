@@ -6,9 +6,10 @@ markers) do not import each other.
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
+
+from spartn.data.shards import file_digest  # noqa: F401  (re-exported: the runner's and report's checkpoint identity)
 
 
 def marked_checkpoint(unit: Path) -> str:
@@ -17,10 +18,4 @@ def marked_checkpoint(unit: Path) -> str:
     return str(Path(unit) / json.loads((Path(unit) / "done.json").read_text())["checkpoint"])
 
 
-def file_digest(path) -> str:
-    """sha256 of a file's bytes (a checkpoint's identity in cache keys, whatever its path or mtime)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+
