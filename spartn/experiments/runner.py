@@ -181,14 +181,31 @@ def trials_per_object(ev: dict, n_objects: int) -> int:
     return int(ev["trials"])
 
 
+#: A policy folder's record of the key its unfinished training runs under (removed when ``done.json`` is written).
+STARTED = "started.json"
+
+
 def _train_job(job: dict) -> str:
-    """Train one policy and mark its unit done at once, so a run killed mid-stage keeps every finished policy."""
+    """Train one policy and mark its unit done at once, so a run killed mid-stage keeps every finished policy.
+
+    A policy killed mid-training resumes from its last checkpoint (every ``ckpt_every`` steps), with the weights an
+    uninterrupted run ends with, when ``started.json`` shows that checkpoint was made under the same key; one left
+    by other settings is trained over from step 0."""
     from spartn.policy import TrainConfig, train
+    from spartn.policy.trainer import CHECKPOINT_NAME
 
     job = dict(job)
-    unit, key = job.pop("_unit"), job.pop("_key")
-    ckpt = str(train(TrainConfig(**job)))
+    unit, key = Path(job.pop("_unit")), job.pop("_key")
+    started = unit / STARTED
+    try:
+        same = json.loads(started.read_text()).get("key") == _digest(key)
+    except (OSError, ValueError):
+        same = False
+    resume = same and (unit / CHECKPOINT_NAME).exists()
+    write_text(started, json.dumps({"key": _digest(key)}))
+    ckpt = str(train(TrainConfig(**job, resume=resume)))
     Cache.mark(unit, key, {"checkpoint": os.path.relpath(ckpt, unit)})
+    started.unlink(missing_ok=True)
     return ckpt
 
 
@@ -252,7 +269,7 @@ def run_experiment(
         raise ValueError(f"--force {sorted(bad)}: stages are {', '.join(STAGES)}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "config.json").write_text(json.dumps(config, indent=2))
+    write_text(out / "config.json", json.dumps(config, indent=2))
     cache = Cache(out, force)
     exp, col, aug_cfg, tr, ev = (config[k] for k in ("experiment", "collect", "augment", "train", "eval"))
     # Devices leave the settings that key the caches; _keyed puts a non-CPU device's kind back in.
@@ -282,7 +299,7 @@ def run_experiment(
         else:
             timings[stage] = {"seconds": round(time.perf_counter() - t0, 1), **(info or {})}
         # Written after every stage, so a run killed later still has the times of the stages it finished.
-        timings_path.write_text(json.dumps({**old_timings, **timings}, indent=2))
+        write_text(timings_path, json.dumps({**old_timings, **timings}, indent=2))
         return info
 
     # ---- collect -------------------------------------------------------------------------------------------
@@ -549,5 +566,5 @@ def run_experiment(
     t0 = time.perf_counter()
     results = write_report(out, config, methods, seeds, timings, policy_dir=policy_dir)
     timings["report"] = {"seconds": round(time.perf_counter() - t0, 1)}
-    timings_path.write_text(json.dumps(timings, indent=2))
+    write_text(timings_path, json.dumps(timings, indent=2))
     return results
