@@ -144,3 +144,34 @@ def exit_on_sigterm() -> None:
 
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _exit)
+
+
+def stop_children(grace: float = 5.0) -> None:
+    """SIGTERM every live child process of this one (a pool's workers), then SIGKILL those still running after
+    ``grace`` seconds. A worker that unwinds on SIGTERM removes the temp file it was writing; one killed leaves it
+    for the next start's sweep."""
+    import multiprocessing as mp
+    import time
+
+    children = mp.active_children()
+    for child in children:
+        child.terminate()
+    deadline = time.monotonic() + grace
+    for child in children:
+        child.join(max(0.0, deadline - time.monotonic()))
+        if child.is_alive():
+            child.kill()
+            child.join(1.0)
+
+
+@contextmanager
+def workers_stopped_on_sigterm(grace: float = 5.0) -> Iterator[None]:
+    """Wrap a process pool's work so that a SIGTERM of the main process (:func:`exit_on_sigterm`) stops its workers
+    at once instead of waiting for the jobs they run: a pre-empted node has seconds, a cold episode or a field fit
+    takes minutes, and a pool's shutdown waits for them. Finished units are on disk already; the interrupted ones
+    run again on the resume. Ctrl-C reaches the workers by itself (the terminal signals the whole group)."""
+    try:
+        yield
+    except SystemExit:
+        stop_children(grace)
+        raise

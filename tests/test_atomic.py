@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import pytest
@@ -90,3 +91,53 @@ def test_sigterm_unwinds_and_removes_the_temp_file(tmp_path):
     proc.send_signal(signal.SIGTERM)
     assert proc.wait(timeout=30) == 128 + signal.SIGTERM
     assert list(tmp_path.iterdir()) == []
+
+
+def _slow_write(path: str) -> None:
+    """A pool job that is still writing its output when the main process gets SIGTERM."""
+    import time
+
+    from spartn.atomic import atomic_path
+
+    with atomic_path(Path(path)) as tmp:
+        tmp.write_bytes(b"partial")
+        time.sleep(300)
+
+
+def test_sigterm_stops_a_pools_workers_at_once_and_they_remove_their_temp_files(tmp_path):
+    """A pool's shutdown waits for the jobs its workers run (a cold episode, a field fit: minutes), so SIGTERM used
+    to leave the main process waiting past a pre-empted node's grace period. Now it stops them within seconds."""
+    code = textwrap.dedent(f"""
+        import time
+        from spartn.atomic import exit_on_sigterm
+        from spartn.distributed import map_jobs
+        from tests.test_atomic import _slow_write
+        exit_on_sigterm()
+        map_jobs(_slow_write, [{str(tmp_path / "a.bin")!r}, {str(tmp_path / "b.bin")!r}], workers=2, quiet=True)
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", code], env={**os.environ, "PYTHONPATH": str(ROOT)},
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while len(list(tmp_path.glob("*.tmp-*"))) < 2:  # both workers are mid-write
+            assert time.monotonic() < deadline and proc.poll() is None
+            time.sleep(0.2)
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=60) == 128 + signal.SIGTERM
+        assert time.monotonic() - t0 < 30
+        assert list(tmp_path.iterdir()) == []  # the workers unwound: no temp file, no half-written target
+        # No worker outlives the main process (multiprocessing's resource tracker, also in the session, exits
+        # when it sees the main process's pipe close, so give it a moment).
+        for _ in range(50):
+            left = subprocess.run(["ps", "-o", "pid=,args=", "-s", str(proc.pid)], capture_output=True,
+                                  text=True).stdout.strip().splitlines()
+            if not left:
+                break
+            time.sleep(0.1)
+        assert left == []
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass

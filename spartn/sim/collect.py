@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from spartn.atomic import exit_on_sigterm
+from spartn.atomic import exit_on_sigterm, workers_stopped_on_sigterm
 from spartn.data import DatasetMeta, Demo
 from spartn.data.schema import SPARTN_VERSION
 from spartn.data.shards import (
@@ -169,10 +169,11 @@ def _episodes(jobs: list[tuple], init_args: tuple, workers: int) -> Iterator[tup
     pool = ProcessPoolExecutor(min(workers, len(jobs)), mp_context=mp.get_context("spawn"),
                                initializer=_worker_init, initargs=(*init_args, True))
     try:
-        for fut in as_completed([pool.submit(_worker_episode, job) for job in jobs]):
-            yield fut.result()
+        with workers_stopped_on_sigterm():  # SIGTERM: stop the workers now, a cold episode can take minutes
+            for fut in as_completed([pool.submit(_worker_episode, job) for job in jobs]):
+                yield fut.result()
     finally:
-        # On an error or an interrupt, start no new episode; those running finish and keep their shards.
+        # On an error or Ctrl-C, start no new episode; those running finish and keep their shards.
         pool.shutdown(wait=True, cancel_futures=True)
 
 
