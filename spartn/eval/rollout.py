@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from spartn.atomic import atomic_path, sweep_stale, write_text
+from spartn.atomic import atomic_path, exit_on_sigterm, sweep_stale, workers_stopped_on_sigterm, write_text
 from spartn.data.shards import digest, file_digest
 from spartn.sim.objects import ObjectSpec, resolve_objects
 
@@ -192,6 +192,7 @@ _WORKER: dict = {}
 def _worker_init(policy_spec, config_dict: dict | None) -> None:
     from spartn.sim.scene import GraspScene, SceneConfig
 
+    exit_on_sigterm()  # a pool worker: SIGTERM unwinds it like Ctrl-C (a video being written is removed)
     _WORKER["scene"] = GraspScene(SceneConfig.from_dict(config_dict))
     _WORKER["policy"] = make_policy(policy_spec)
 
@@ -211,7 +212,8 @@ def _run_trial(job: tuple) -> dict:
     return out
 
 
-#: A pooled evaluation worker is replaced after this many episodes (each PyBullet reset grows a process by ~0.1 MB).
+#: A pooled evaluation worker is replaced after this many episodes, and an in-process evaluation builds a fresh
+#: scene (PyBullet client) as often: each reset grows a client by ~0.1 MB (scripts/rss_probe.py measures it).
 RECYCLE_EPISODES = 250
 
 
@@ -323,7 +325,10 @@ def evaluate(policy, objects, trials: int, seed: int, out_dir, videos: int = 0, 
             _WORKER["scene"] = GraspScene(cfg)
             _WORKER["policy"] = resolved
             try:
-                for i in todo:
+                for n, i in enumerate(todo):
+                    if n and n % RECYCLE_EPISODES == 0:  # as a pooled worker is replaced: a fresh physics client
+                        _WORKER["scene"].close()
+                        _WORKER["scene"] = GraspScene(cfg)
                     results[i] = _finish_trial(out_dir, jobs[i], _run_trial(jobs[i]), trial_key(jobs[i]))
                     bar.update(task, advance=1)
             finally:
@@ -335,7 +340,7 @@ def evaluate(policy, objects, trials: int, seed: int, out_dir, videos: int = 0, 
 
             with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_worker_init,
                                      initargs=(str(policy_spec), cfg.to_dict()),
-                                     max_tasks_per_child=RECYCLE_EPISODES) as pool:
+                                     max_tasks_per_child=RECYCLE_EPISODES) as pool, workers_stopped_on_sigterm():
                 for i, r in zip(todo, pool.map(_run_trial, [jobs[i] for i in todo], chunksize=1), strict=True):
                     results[i] = _finish_trial(out_dir, jobs[i], r, trial_key(jobs[i]))
                     bar.update(task, advance=1)

@@ -105,3 +105,27 @@ def test_an_interrupted_evaluation_resumes_per_trial_with_the_same_results(tmp_p
     ran.clear()
     evaluate("random", objs, trials=2, seed=3, out_dir=tmp_path / "whole", quiet=True, max_steps=4, keep_trials=True)
     assert len(ran) == 4 and len(list(rollout.trials_dir(tmp_path / "whole").glob("*.json"))) == 4
+
+
+def test_an_in_process_evaluation_builds_a_fresh_scene_every_recycle_episodes_with_the_same_results(
+        tmp_path, monkeypatch):
+    """One process, many episodes: a fresh PyBullet client every RECYCLE_EPISODES (as a pooled worker is replaced)
+    keeps memory flat, and since a trial depends only on its scene seed, the results do not change."""
+    import spartn.eval.rollout as rollout
+    import spartn.sim.scene as scene_mod
+
+    objs = resolve_objects("cube,random_950")
+    once = evaluate("expert", objs, trials=3, seed=5, out_dir=tmp_path / "once", quiet=True, max_steps=6)
+    built = []
+    real = scene_mod.GraspScene
+
+    class Counted(real):
+        def __init__(self, *a, **k):
+            built.append(1)
+            super().__init__(*a, **k)
+
+    monkeypatch.setattr(scene_mod, "GraspScene", Counted)
+    monkeypatch.setattr(rollout, "RECYCLE_EPISODES", 2)
+    recycled = evaluate("expert", objs, trials=3, seed=5, out_dir=tmp_path / "recycled", quiet=True, max_steps=6)
+    assert len(built) == 3  # 6 episodes: scenes for 1-2, 3-4, 5-6
+    assert recycled == once
