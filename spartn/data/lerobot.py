@@ -4,7 +4,7 @@ Through LeRobot's own dataset library (``lerobot.datasets.lerobot_dataset.LeRobo
 ``[lerobot]``), in the library's current format (codebase v3.0). One frame per sample:
 
 - ``observation.images.wrist``  (H, W, 3) uint8 wrist view, stored as PNG images (lossless) or, with
-  ``video=True``, as an AV1 video (lossy; reading it back needs torchcodec and FFmpeg's libraries);
+  ``video=True``, as an AV1 video (lossy; read back with PyAV, see :class:`VideoFrames`);
 - ``observation.state``  (9,) float32: ``T_world_ee`` as position (3) + quaternion xyzw (4), then
   ``robot0_gripper_qpos`` (2);
 - ``action``  (7,) float32: our normalised action (DESIGN §2); ``next.reward`` (1,), ``next.done`` (1,) bool;
@@ -208,6 +208,46 @@ def export_lerobot(dataset_path, out_dir, repo_id: str, aug_path=None, fps: int 
             "augmented_episodes": len(aug_demos), "augmented_frames": sum(map(len, aug_demos)), "root": str(out)}
 
 
+class VideoFrames:
+    """The frames of a video-stored image feature, decoded with PyAV (FFmpeg's libraries, bundled in its wheel).
+
+    LeRobot 0.4.4 decodes videos with torchcodec, which needs FFmpeg's shared libraries installed on the system, or
+    falls back on ``torchvision.io.VideoReader``, which torchvision 0.29 no longer has. PyAV is what LeRobot's own
+    encoder writes the videos with. Each video file (a chunk of episodes) is decoded once, on first use; frames
+    are matched to a row by ``from_timestamp + timestamp`` within the dataset's ``tolerance_s``, as LeRobot
+    matches them.
+    """
+
+    def __init__(self, ds, key: str):
+        self.ds, self.key, self._files = ds, key, {}
+
+    def _decode(self, path: Path) -> tuple[np.ndarray, list[np.ndarray]]:
+        import av
+
+        if path not in self._files:
+            try:
+                with av.open(str(path)) as container:
+                    decoded = [(float(f.pts * f.time_base), f.to_ndarray(format="rgb24"))
+                               for f in container.decode(video=0)]
+            except (OSError, av.FFmpegError) as err:
+                raise DatasetError(path, None, self.key, f"cannot decode the video ({err})") from None
+            decoded.sort(key=lambda tf: tf[0])
+            self._files[path] = (np.array([t for t, _ in decoded]), [f for _, f in decoded])
+        return self._files[path]
+
+    def at(self, episode: int, timestamp: float) -> np.ndarray:
+        """The (H, W, 3) uint8 frame of ``episode`` at ``timestamp`` (s from the episode's start)."""
+        ep = self.ds.meta.episodes[episode]
+        path = self.ds.root / self.ds.meta.get_video_file_path(episode, self.key)
+        times, images = self._decode(path)
+        t = float(ep[f"videos/{self.key}/from_timestamp"]) + timestamp
+        k = int(np.argmin(np.abs(times - t))) if len(times) else -1
+        if k < 0 or abs(times[k] - t) > self.ds.tolerance_s:
+            raise DatasetError(path, f"episode {episode}", self.key, f"no frame at {t:.4f} s (within "
+                               f"{self.ds.tolerance_s} s)")
+        return images[k]
+
+
 def _uint8_image(x) -> np.ndarray:
     """LeRobot's (3, H, W) float image in [0, 1] → (H, W, 3) uint8 (exact for images stored as PNG)."""
     return np.clip(np.round(np.asarray(x, dtype=np.float64).transpose(1, 2, 0) * 255.0), 0, 255).astype(np.uint8)
@@ -272,13 +312,7 @@ def import_lerobot(lerobot_dir, out_path, camera_info=None, image_key: str = IMA
                                                                                                camera.width):
         raise DatasetError(root, None, image_key, f"shape {tuple(feats[image_key]['shape'])} differs from the "
                            f"camera's {camera.height}x{camera.width}")
-    if feats[image_key].get("dtype") == "video":
-        import importlib.util
-
-        if importlib.util.find_spec("torchcodec") is None:
-            raise SpartnInputError(f"{root}: {image_key} is stored as video; LeRobot decodes it with torchcodec "
-                                   "(pip install torchcodec, which needs FFmpeg's shared libraries; LeRobot 0.4.4's "
-                                   "pyav fallback needs torchvision.io.VideoReader, gone from torchvision 0.29)")
+    video = feats[image_key].get("dtype") == "video"
     n_state = int(np.prod(feats[state_key]["shape"]))
     if n_state not in (7, 8, 9):
         raise DatasetError(root, None, state_key, f"{n_state} entries; need position (3) + quaternion xyzw (4) "
@@ -294,13 +328,17 @@ def import_lerobot(lerobot_dir, out_path, camera_info=None, image_key: str = IMA
     action_scale = np.asarray(action_scale, dtype=np.float64)
 
     episodes: dict[int, dict[str, list]] = {}
+    frames = VideoFrames(ds, image_key) if video else None
+    rows = ds.hf_dataset if video else ds  # a video set's table holds every column but the video
     for i in range(len(ds)):
-        x = ds[i]
+        x = rows[i]
+        if frames is not None:
+            x = {**x, image_key: frames.at(int(x["episode_index"]), float(x["timestamp"]))}
         if "is_augmented" in x and bool(np.asarray(x["is_augmented"]).reshape(-1)[0]):
             continue
         ep = episodes.setdefault(int(x["episode_index"]), {k: [] for k in ("img", "state", "act", "rew", "done",
                                                                               "src")})
-        ep["img"].append(_uint8_image(x[image_key]))
+        ep["img"].append(x[image_key] if video else _uint8_image(x[image_key]))
         ep["state"].append(np.asarray(x[state_key], dtype=np.float64).reshape(-1))
         ep["act"].append(np.asarray(x[ACTION_FEATURE], dtype=np.float64).reshape(-1) if ACTION_FEATURE in x
                          else np.zeros(1))

@@ -216,17 +216,49 @@ def test_without_the_extra_the_error_says_how_to_install(monkeypatch, small_data
     assert not (tmp_path / "lr").exists()
 
 
-def test_video_storage(tmp_path, small_dataset, LeRobotDataset):
-    """--video stores the wrist view as video through LeRobot's encoder. Reading it back needs torchcodec (and
-    FFmpeg's libraries): without it the import says so instead of failing inside LeRobot."""
-    import importlib.util
+def _smooth_images(rng: np.random.Generator, n: int, h: int, w: int) -> np.ndarray:
+    """Camera-like frames (smooth colour gradients that move between frames): what a video codec is made for.
+    Uniform noise, as in the other tests, has no structure to code and no meaningful lossy PSNR."""
+    y, x = np.mgrid[0:h, 0:w] / max(h, w)
+    frames = []
+    for k in range(n):
+        phase = rng.uniform(0, 2 * np.pi, 3) + 0.3 * k
+        frames.append(np.stack([127.5 + 100 * np.sin(2.5 * (x + 0.6 * y) + ph) for ph in phase], -1))
+    return np.clip(np.round(np.stack(frames)), 0, 255).astype(np.uint8)
 
-    path, _, _ = small_dataset
+
+#: Floor of the video round trip's worst-frame PSNR (dB). LeRobot 0.4.4's AV1 encoder (SVT, its default quality)
+#: gives 33.5 dB on these 32x32 frames (measured 2026-12-17). That a frame is matched to its own step, not a
+#: neighbour's, is asserted separately.
+VIDEO_PSNR_DB = 30.0
+
+
+def test_video_storage_round_trip(tmp_path, small_dataset, LeRobotDataset):
+    """--video stores the wrist view as AV1 through LeRobot's encoder; import decodes it with PyAV (LeRobot 0.4.4's
+    own decoders need torchcodec + system FFmpeg, or torchvision's VideoReader, gone in 0.29). Every array but the
+    images comes back bit for bit; each image within VIDEO_PSNR_DB of its original."""
+    path, demos, meta = small_dataset
+    rng = np.random.default_rng(1)
+    demos = [d.replace(images=_smooth_images(rng, len(d), meta.camera.height, meta.camera.width)) for d in demos]
+    path = write_demos(tmp_path / "smooth.hdf5", demos, meta, valid_fraction=0.25)
     export_lerobot(path, tmp_path / "v", "me/v", video=True)
     info = json.loads((tmp_path / "v" / "meta" / "info.json").read_text())
     assert info["features"][IMAGE_FEATURE]["dtype"] == "video"
     assert list((tmp_path / "v" / "videos" / IMAGE_FEATURE).rglob("*.mp4"))
-    if importlib.util.find_spec("torchcodec") is not None:
-        pytest.skip("torchcodec is installed: the missing-decoder message does not apply")
-    with pytest.raises(SpartnInputError, match="stored as video; LeRobot decodes it with torchcodec"):
-        import_lerobot(tmp_path / "v", tmp_path / "v.hdf5")
+    pngs = [str(q.relative_to(tmp_path / "v")) for q in (tmp_path / "v").rglob("*.png")]
+    assert pngs == ["meta/spartn_gripper_mask.png"]  # the frames are in the video, not beside it
+    r = import_lerobot(tmp_path / "v", tmp_path / "v.hdf5")
+    assert r["demos"] == 4 and r["steps"] == sum(map(len, demos))
+    worst = np.inf
+    with h5py.File(path) as f, h5py.File(tmp_path / "v.hdf5") as g:
+        for name in f["data"]:
+            for key in ARRAYS[:-1]:
+                assert np.array_equal(f["data"][name][key][()], g["data"][name][key][()]), (name, key)
+            a = f["data"][name]["obs/robot0_eye_in_hand_image"][()].astype(np.float64)
+            b = g["data"][name]["obs/robot0_eye_in_hand_image"][()].astype(np.float64)
+            assert a.shape == b.shape
+            for k in range(len(a)):
+                worst = min(worst, 10 * np.log10(255.0**2 / max(np.mean((a[k] - b[k]) ** 2), 1e-12)))
+                if k:  # the frame matched is this step's, not its neighbour's
+                    assert np.mean((a[k] - b[k]) ** 2) < np.mean((a[k - 1] - b[k]) ** 2), (name, k)
+    assert worst >= VIDEO_PSNR_DB, worst
