@@ -1,17 +1,28 @@
 #!/usr/bin/env python
 """Kill a stage at random moments, then let it finish, and check the result is an uninterrupted run's.
 
-    python scripts/kill_campaign.py collect --kills 20 [--episodes 12] [--workers 2] [--min 0.5 --max 8]
-    python scripts/kill_campaign.py augment --kills 20 [--episodes 8] [--workers 2]
+    python scripts/kill_campaign.py STAGE --kills 20 [--min 0.5 --max 8] [--workers 2]
 
-Each try runs the stage's command (``spartn collect`` / ``spartn augment``) in its own process group and, after a
-time drawn from U(--min, --max) s, ``kill -9``s the whole group (main process and workers), as a pre-empted node or
-the OOM killer would. A try that finishes before its kill counts as completed. After ``--kills`` kills, the same
-command runs to the end. The script then checks that the output has the same bytes as an uninterrupted run's
-(made first, in another folder) and that nothing else is left in the work folder (no ``OUT.parts/``, no
-``*.tmp-*``). It prints one JSON line and exits 1 if a check fails.
+    STAGE: collect | fit-nerf | augment | train | eval | experiment | all
 
-``augment`` augments a collection made by this script (``--synth oracle``, N_aug 2), so it needs no fields.
+Each try runs the stage's command (``spartn collect``, ``spartn fit-nerf``, ...) in its own process group and, after
+a time drawn from U(--min, --max) s, ``kill -9``s the whole group (main process and workers), as a pre-empted node or
+the OOM killer would. A try that finishes before its kill counts as completed and its output is removed, so that
+every kill hits a run in progress. After ``--kills`` kills, the same command runs to the end. The script then checks
+that the output equals an uninterrupted run's (made first, in another folder) and that nothing else is left in the
+work folder (no ``*.parts/``, no ``*.tmp-*``, no ``started.json``). It prints one JSON line per stage and exits 1 if a
+check fails.
+
+What "equals" means per stage:
+- ``collect``, ``augment``: the HDF5 file's bytes.
+- ``fit-nerf``: every field file's bytes.
+- ``train`` (``--resume`` on every try): the final checkpoint's weights and step. Its training log holds wall times.
+- ``eval``: ``results.json``'s bytes.
+- ``experiment`` (a tiny ``paper-lite``: collect, fields, augment, BC + SPARTN + one DAgger round, eval): ``results.json``
+  without its wall times, and every policy's weights.
+
+``fit-nerf``, ``augment``, ``train`` and ``eval`` start from a collection (and ``eval`` from a policy) this script makes
+first; ``augment`` uses ``--synth oracle`` so it needs no fields.
 """
 
 from __future__ import annotations
@@ -20,6 +31,7 @@ import argparse
 import json
 import os
 import random
+import shutil
 import signal
 import subprocess
 import sys
@@ -28,20 +40,61 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+SPARTN = [sys.executable, "-m", "spartn.cli"]
+
+#: Per-stage defaults: kill window (s) sized to each stage's uninterrupted length on 2 cores.
+WINDOWS = {"collect": (0.5, 8.0), "fit-nerf": (1.0, 10.0), "augment": (0.5, 8.0), "train": (1.0, 12.0),
+           "eval": (1.0, 10.0), "experiment": (3.0, 40.0)}
+STAGES = tuple(WINDOWS)
+
+#: The tiny experiment the campaign runs: paper-lite's settings, scaled down to minutes.
+EXPERIMENT_SETTINGS = ["experiment.seeds=[0]", "collect.episodes=3", "collect.dart_episodes=0",
+                       "collect.image_size=32", "nerf.steps=150", "augment.n_aug=2", "train.steps=200",
+                       "eval.sets=['heldout-ood']", "eval.episodes=3", "eval.max_objects=3", "eval.videos=0",
+                       "methods.run=['bc','spartn','dagger']", "dagger.rounds=1", "dagger.episodes_per_round=2"]
 
 
 def collect_cmd(out: Path, a) -> list[str]:
-    return [sys.executable, "-m", "spartn.cli", "collect", "--objects", a.objects, "--episodes", str(a.episodes),
-            "--seed", "0", "--image-size", str(a.image_size), "--expert", a.expert, "--workers", str(a.workers),
-            "--quiet", "--out", str(out)]
+    return [*SPARTN, "collect", "--objects", a.objects, "--episodes", str(a.episodes), "--seed", "0",
+            "--image-size", str(a.image_size), "--expert", a.expert, "--workers", str(a.workers), "--quiet",
+            "--out", str(out)]
+
+
+def fit_cmd(source: Path):
+    def cmd(out: Path, a) -> list[str]:
+        return [*SPARTN, "fit-nerf", str(source), "--iters", str(a.nerf_iters), "--workers", str(a.workers),
+                "--quiet", "--out", str(out)]
+
+    return cmd
 
 
 def augment_cmd(source: Path):
     def cmd(out: Path, a) -> list[str]:
-        return [sys.executable, "-m", "spartn.cli", "augment", str(source), "--synth", "oracle", "--n-aug", "2",
+        return [*SPARTN, "augment", str(source), "--synth", "oracle", "--n-aug", "2", "--workers", str(a.workers),
+                "--quiet", "--out", str(out)]
+
+    return cmd
+
+
+def train_cmd(source: Path):
+    def cmd(out: Path, a) -> list[str]:
+        return [*SPARTN, "train", "--data", str(source), "--steps", str(a.train_steps), "--ckpt-every",
+                str(a.ckpt_every), "--seed", "0", "--resume", "--quiet", "--out", str(out)]
+
+    return cmd
+
+
+def eval_cmd(policy: Path):
+    def cmd(out: Path, a) -> list[str]:
+        return [*SPARTN, "eval", "--policy", str(policy), "--objects", "heldout-ood", "--trials", "2", "--seed", "0",
                 "--workers", str(a.workers), "--quiet", "--out", str(out)]
 
     return cmd
+
+
+def experiment_cmd(out: Path, a) -> list[str]:
+    sets = [x for kv in EXPERIMENT_SETTINGS for x in ("--set", kv)]
+    return [*SPARTN, "experiment", "paper-lite", "--workers", str(a.workers), "--quiet", *sets, "--out", str(out)]
 
 
 def run(cmd: list[str], timeout: float | None = None) -> tuple[str, float]:
@@ -60,72 +113,145 @@ def run(cmd: list[str], timeout: float | None = None) -> tuple[str, float]:
     return "completed", time.monotonic() - t0
 
 
-def leftovers(folder: Path, keep: set[Path]) -> list[str]:
-    return sorted(str(p.relative_to(folder)) for p in folder.iterdir() if p not in keep)
+JUNK = ("*.tmp-*", "*.parts", "started.json")
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("stage", choices=["collect", "augment"])
-    ap.add_argument("--kills", type=int, default=20)
-    ap.add_argument("--min", type=float, default=0.5, dest="t_min")
-    ap.add_argument("--max", type=float, default=8.0, dest="t_max")
-    ap.add_argument("--episodes", type=int, default=12)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--objects", default="train")
-    ap.add_argument("--expert", default="deadline")
-    ap.add_argument("--image-size", type=int, default=32)
-    ap.add_argument("--seed", type=int, default=0, help="seed of the kill times")
-    ap.add_argument("--keep", action="store_true", help="keep the work folder (printed)")
-    a = ap.parse_args()
-    rng = random.Random(a.seed)
-    root = Path(tempfile.mkdtemp(prefix=f"spartn-kill-{a.stage}-"))
-    ref_dir, work = root / "reference", root / "work"
-    ref_dir.mkdir()
-    work.mkdir()
-    cmd = collect_cmd
-    if a.stage == "augment":
-        source = root / "source.hdf5"
+def junk(folder: Path) -> list[str]:
+    """Temp files, shard/trial folders and unfinished-unit markers anywhere under ``folder``."""
+    return sorted({str(p.relative_to(folder)) for pat in JUNK for p in folder.rglob(pat)})
+
+
+def _weights(ckpt: Path) -> dict:
+    import torch
+
+    c = torch.load(ckpt, map_location="cpu", weights_only=False)
+    return {"step": c.get("step"), **{k: v for k, v in c["model"].items()}}
+
+
+def same_weights(a: Path, b: Path) -> bool:
+    import torch
+
+    wa, wb = _weights(a), _weights(b)
+    return wa.keys() == wb.keys() and all(
+        torch.equal(wa[k], wb[k]) if hasattr(wa[k], "shape") else wa[k] == wb[k] for k in wa)
+
+
+def same_files(a: Path, b: Path, pattern: str) -> bool:
+    fa, fb = sorted(p.relative_to(a) for p in a.rglob(pattern)), sorted(p.relative_to(b) for p in b.rglob(pattern))
+    return bool(fa) and fa == fb and all((a / f).read_bytes() == (b / f).read_bytes() for f in fa)
+
+
+def same_experiment(a: Path, b: Path) -> bool:
+    def results(d: Path) -> dict:
+        r = json.loads((d / "results.json").read_text())
+        r.pop("timings", None)
+        return r
+
+    ckpts = sorted(p.relative_to(a) for p in (a / "policies").rglob("checkpoint.pt"))
+    return results(a) == results(b) and bool(ckpts) and all(same_weights(a / c, b / c) for c in ckpts)
+
+
+def prepare(stage: str, root: Path, a):
+    """(command maker, output name, comparison) for ``stage``, making its inputs under ``root`` first."""
+    if stage == "collect":
+        return collect_cmd, "out.hdf5", lambda x, y: x.read_bytes() == y.read_bytes()
+    if stage == "experiment":
+        return experiment_cmd, "run", same_experiment
+    source = root / "source.hdf5"
+    if not source.exists():
         status, _ = run(collect_cmd(source, a))
         if status != "completed":
-            print(json.dumps({"stage": a.stage, "error": f"source collection {status}"}))
-            return 1
-        cmd = augment_cmd(source)
-    name = "out.hdf5"
+            raise RuntimeError(f"source collection {status}")
+    if stage == "fit-nerf":
+        return fit_cmd(source), "fields", lambda x, y: same_files(x, y, "*.field")
+    if stage == "augment":
+        return augment_cmd(source), "out.hdf5", lambda x, y: x.read_bytes() == y.read_bytes()
+    if stage == "train":
+        return train_cmd(source), "policy", lambda x, y: same_weights(x / "checkpoint.pt", y / "checkpoint.pt")
+    policy = root / "policy"
+    if not (policy / "checkpoint.pt").exists():
+        status, _ = run(train_cmd(source)(policy, a))
+        if status != "completed":
+            raise RuntimeError(f"source policy {status}")
+    return eval_cmd(policy / "checkpoint.pt"), "eval", lambda x, y: (x / "results.json").read_bytes() == (
+        y / "results.json").read_bytes()
+
+
+def remove(path: Path) -> None:
+    if path.is_dir():
+        shutil.rmtree(path)
+    elif path.exists():
+        path.unlink()
+
+
+def campaign(stage: str, root: Path, a, rng: random.Random) -> dict:
+    t_min, t_max = (a.t_min, a.t_max) if a.t_min is not None else WINDOWS[stage]
+    try:
+        cmd, name, same = prepare(stage, root, a)
+    except RuntimeError as err:
+        return {"stage": stage, "error": str(err)}
+    ref_dir, work = root / stage / "reference", root / stage / "work"
+    ref_dir.mkdir(parents=True)
+    work.mkdir()
     status, ref_seconds = run(cmd(ref_dir / name, a))
     if status != "completed":
-        print(json.dumps({"stage": a.stage, "error": f"reference run {status}"}))
-        return 1
+        return {"stage": stage, "error": f"reference run {status}"}
     tries, t0 = [], time.monotonic()
     while sum(s == "killed" for s, _ in tries) < a.kills:
-        at = rng.uniform(a.t_min, a.t_max)
+        at = rng.uniform(t_min, t_max)
         status, seconds = run(cmd(work / name, a), timeout=at)
         tries.append((status, round(seconds, 2)))
         if status.startswith("failed"):
             break
         if status == "completed":  # finished before its kill: start over, so every kill hits a run in progress
-            (work / name).unlink()
-    shards = work / f"{name}.parts"
-    kept_shards = len(list(shards.glob("demo_*.hdf5"))) if shards.exists() else 0
+            remove(work / name)
     final, final_seconds = run(cmd(work / name, a))
     out = work / name
-    identical = final == "completed" and out.read_bytes() == (ref_dir / name).read_bytes()
-    left = leftovers(work, {out})
-    summary = {
-        "stage": a.stage, "episodes": a.episodes, "workers": a.workers, "expert": a.expert,
-        "kill_window_s": [a.t_min, a.t_max], "kills": sum(s == "killed" for s, _ in tries),
+    identical = final == "completed" and same(out, ref_dir / name)
+    left = [str(p.relative_to(work)) for p in work.iterdir() if p != out] + junk(work)
+    return {
+        "stage": stage, "workers": a.workers, "kill_window_s": [t_min, t_max],
+        "kills": sum(s == "killed" for s, _ in tries),
         "completed_before_kill": sum(s == "completed" for s, _ in tries),
         "failed": [s for s, _ in tries if s.startswith("failed")],
-        "shards_left_for_the_final_run": kept_shards, "final_run": final, "final_run_s": round(final_seconds, 1),
-        "uninterrupted_run_s": round(ref_seconds, 1), "campaign_s": round(time.monotonic() - t0, 1),
-        "identical_to_uninterrupted": identical, "leftover_files": left, "folder": str(root) if a.keep else None,
+        "final_run": final, "final_run_s": round(final_seconds, 1), "uninterrupted_run_s": round(ref_seconds, 1),
+        "campaign_s": round(time.monotonic() - t0, 1), "identical_to_uninterrupted": identical,
+        "leftover_files": sorted(set(left)),
     }
-    print(json.dumps(summary))
-    if not a.keep:
-        import shutil
 
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("stage", choices=[*STAGES, "all"])
+    ap.add_argument("--kills", type=int, default=20)
+    ap.add_argument("--min", type=float, default=None, dest="t_min", help="kill window start, s (per-stage default)")
+    ap.add_argument("--max", type=float, default=None, dest="t_max", help="kill window end, s")
+    ap.add_argument("--episodes", type=int, default=12, help="collect: episodes (others' source: the same)")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--objects", default="train")
+    ap.add_argument("--expert", default="deadline")
+    ap.add_argument("--image-size", type=int, default=32)
+    ap.add_argument("--nerf-iters", type=int, default=300)
+    ap.add_argument("--train-steps", type=int, default=400)
+    ap.add_argument("--ckpt-every", type=int, default=50)
+    ap.add_argument("--seed", type=int, default=0, help="seed of the kill times")
+    ap.add_argument("--keep", action="store_true", help="keep the work folder (printed)")
+    a = ap.parse_args()
+    if (a.t_min is None) != (a.t_max is None):
+        ap.error("give both --min and --max, or neither")
+    rng = random.Random(a.seed)
+    root = Path(tempfile.mkdtemp(prefix=f"spartn-kill-{a.stage}-"))
+    ok = True
+    for stage in (STAGES if a.stage == "all" else (a.stage,)):
+        summary = campaign(stage, root, a, rng)
+        if a.keep:
+            summary["folder"] = str(root / stage)
+        print(json.dumps(summary), flush=True)
+        ok &= bool(summary.get("identical_to_uninterrupted")) and not summary.get("leftover_files") and not \
+            summary.get("failed") and "error" not in summary
+    if not a.keep:
         shutil.rmtree(root, ignore_errors=True)
-    return 0 if identical and not left and not summary["failed"] else 1
+    return 0 if ok else 1
 
 
 if __name__ == "__main__":
