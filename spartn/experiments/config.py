@@ -32,10 +32,13 @@ def _parse_value(text: str):
 
 
 #: Keys a profile may leave out (their defaults apply) and an override may still set: the devices
-#: (``cpu`` when absent) and the per-stage Ray requests of ``[resources]``.
+#: (``cpu`` when absent), the training recipe (``ema``: 0 = off, ``lr_schedule``: constant), the corrective label
+#: rule (``label``: the paper's Eq. 6, ``label_k``: 3) and the per-stage Ray requests of ``[resources]``. The
+#: runner passes each on only when it is set, so runs made before the key existed keep their cache keys.
 OPTIONAL_KEYS = {
     "nerf": ("device",),
-    "train": ("device",),
+    "augment": ("label", "label_k"),
+    "train": ("device", "ema", "lr_schedule"),
     "resources": ("nerf", "augment", "train", "dagger", "eval"),
 }
 

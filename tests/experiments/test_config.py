@@ -62,6 +62,15 @@ def test_overrides_are_parsed_and_checked():
     assert config["resources"] == {"nerf": {"gpus": 0.25, "cpus": 2}} and config["train"]["device"] == "cuda"
     with pytest.raises(ValueError, match="no key 'devices' in"):
         load_profile("quick", ["train.devices=cuda"])
+    # The training recipe and the label rule: no bundled profile sets them, so only an override can (issue 16's
+    # seed-spread recipe, issue 17's label matrix); the runner passes them on to the jobs.
+    config = load_profile("paper-lite", ["train.ema=0.999", "train.lr_schedule=cosine", "augment.label=deadline"])
+    assert (config["train"]["ema"], config["train"]["lr_schedule"]) == (0.999, "cosine")
+    assert config["augment"]["label"] == "deadline"
+    from spartn.experiments.runner import _augment_key, _recipe
+
+    assert _recipe(config["train"]) == {"ema": 0.999, "lr_schedule": "cosine", "time_input": True, "horizon": 20}
+    assert _augment_key(config["augment"], "nerf")["label"] == "deadline"
     with pytest.raises(ValueError, match="unknown profile"):
         load_profile("fast")
 
