@@ -6,8 +6,9 @@
     STAGE: collect | fit-nerf | augment | train | eval | experiment | all
 
 Each try runs the stage's command (``spartn collect``, ``spartn fit-nerf``, ...) in its own process group and, after
-a time drawn from U(--min, --max) s, ``kill -9``s the whole group (main process and workers), as a pre-empted node or
-the OOM killer would. A try that finishes before its kill counts as completed and its output is removed, so that
+a time drawn from U(--window) × the uninterrupted run's time (default U(0.1, 0.9): a fixed window in seconds lets
+the start-up eat every try, and no kill then tests a resume), or U(--min, --max) s, ``kill -9``s the whole group
+(main process and workers), as a pre-empted node or the OOM killer would. A try that finishes before its kill counts as completed and its output is removed, so that
 every kill hits a run in progress. After ``--kills`` kills, the same command runs to the end. The script then checks
 that the output equals an uninterrupted run's (made first, in another folder) and that nothing else is left in the
 work folder (no ``*.parts/``, no ``*.tmp-*``, no ``started.json``). It prints one JSON line per stage and exits 1 if a
@@ -42,10 +43,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 SPARTN = [sys.executable, "-m", "spartn.cli"]
 
-#: Per-stage defaults: kill window (s) sized to each stage's uninterrupted length on 2 cores.
-WINDOWS = {"collect": (0.5, 8.0), "fit-nerf": (1.0, 10.0), "augment": (0.5, 8.0), "train": (1.0, 12.0),
-           "eval": (1.0, 10.0), "experiment": (3.0, 40.0)}
-STAGES = tuple(WINDOWS)
+STAGES = ("collect", "fit-nerf", "augment", "train", "eval", "experiment")
 
 #: The tiny experiment the campaign runs: paper-lite's settings, scaled down to minutes.
 EXPERIMENT_SETTINGS = ["experiment.seeds=[0]", "collect.episodes=3", "collect.dart_episodes=0",
@@ -177,6 +175,22 @@ def prepare(stage: str, root: Path, a):
         y / "results.json").read_bytes()
 
 
+def progress(stage: str, out: Path) -> str:
+    """What a killed run left for the next one to resume from, in the stage's unit of work."""
+    if stage in ("collect", "augment"):
+        return f"{len(list(Path(f'{out}.parts').glob('demo_*.hdf5')))} shards"
+    if stage == "fit-nerf":
+        return f"{len(list(out.glob('*.field')))} fields"
+    if stage == "train":
+        import torch
+
+        ckpt = out / "checkpoint.pt"
+        return f"step {torch.load(ckpt, weights_only=False)['step'] if ckpt.exists() else 0}"
+    if stage == "eval":
+        return f"{len(list((out / 'trials.parts').glob('*.json')))} trials"
+    return f"{len(list(out.rglob('done.json')))} units"
+
+
 def remove(path: Path) -> None:
     if path.is_dir():
         shutil.rmtree(path)
@@ -185,7 +199,6 @@ def remove(path: Path) -> None:
 
 
 def campaign(stage: str, root: Path, a, rng: random.Random) -> dict:
-    t_min, t_max = (a.t_min, a.t_max) if a.t_min is not None else WINDOWS[stage]
     try:
         cmd, name, same = prepare(stage, root, a)
     except RuntimeError as err:
@@ -196,6 +209,8 @@ def campaign(stage: str, root: Path, a, rng: random.Random) -> dict:
     status, ref_seconds = run(cmd(ref_dir / name, a))
     if status != "completed":
         return {"stage": stage, "error": f"reference run {status}"}
+    t_min, t_max = (a.t_min, a.t_max) if a.t_min is not None else (a.window[0] * ref_seconds,
+                                                                   a.window[1] * ref_seconds)
     tries, t0 = [], time.monotonic()
     while sum(s == "killed" for s, _ in tries) < a.kills:
         at = rng.uniform(t_min, t_max)
@@ -205,12 +220,14 @@ def campaign(stage: str, root: Path, a, rng: random.Random) -> dict:
             break
         if status == "completed":  # finished before its kill: start over, so every kill hits a run in progress
             remove(work / name)
+    resumed_from = progress(stage, work / name)
     final, final_seconds = run(cmd(work / name, a))
     out = work / name
     identical = final == "completed" and same(out, ref_dir / name)
     left = [str(p.relative_to(work)) for p in work.iterdir() if p != out] + junk(work)
     return {
-        "stage": stage, "workers": a.workers, "kill_window_s": [t_min, t_max],
+        "stage": stage, "workers": a.workers, "kill_window_s": [round(t_min, 1), round(t_max, 1)],
+        "final_run_resumed_from": resumed_from,
         "kills": sum(s == "killed" for s, _ in tries),
         "completed_before_kill": sum(s == "completed" for s, _ in tries),
         "failed": [s for s, _ in tries if s.startswith("failed")],
@@ -224,7 +241,9 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("stage", choices=[*STAGES, "all"])
     ap.add_argument("--kills", type=int, default=20)
-    ap.add_argument("--min", type=float, default=None, dest="t_min", help="kill window start, s (per-stage default)")
+    ap.add_argument("--window", type=float, nargs=2, default=(0.1, 0.9), metavar=("LO", "HI"),
+                    help="kill after U(LO, HI) x the uninterrupted run's seconds")
+    ap.add_argument("--min", type=float, default=None, dest="t_min", help="kill window start, s (instead)")
     ap.add_argument("--max", type=float, default=None, dest="t_max", help="kill window end, s")
     ap.add_argument("--episodes", type=int, default=12, help="collect: episodes (others' source: the same)")
     ap.add_argument("--workers", type=int, default=2)
