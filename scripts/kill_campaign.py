@@ -10,8 +10,8 @@ a time drawn from U(--window) × the uninterrupted run's time (default U(0.1, 0.
 the start-up eat every try, and no kill then tests a resume), or U(--min, --max) s, ``kill -9``s the whole group
 (main process and workers), as a pre-empted node or the OOM killer would. A try that finishes before its kill counts as completed and its output is removed, so that
 every kill hits a run in progress. After ``--kills`` kills, the same command runs to the end. The script then checks
-that the output equals an uninterrupted run's (made first, in another folder) and that nothing else is left in the
-work folder (no ``*.parts/``, no ``*.tmp-*``, no ``started.json``). It prints one JSON line per stage and exits 1 if a
+that the output equals an uninterrupted run's (made first, in another folder), as must the output of every try that
+finished before its kill (it resumed far enough), and that nothing else is left in the work folder (no ``*.parts/``, no ``*.tmp-*``, no ``started.json``). It prints one JSON line per stage and exits 1 if a
 check fails.
 
 What "equals" means per stage:
@@ -211,25 +211,28 @@ def campaign(stage: str, root: Path, a, rng: random.Random) -> dict:
         return {"stage": stage, "error": f"reference run {status}"}
     t_min, t_max = (a.t_min, a.t_max) if a.t_min is not None else (a.window[0] * ref_seconds,
                                                                    a.window[1] * ref_seconds)
-    tries, t0 = [], time.monotonic()
+    tries, t0, completed_same, left_after = [], time.monotonic(), [], []
     while sum(s == "killed" for s, _ in tries) < a.kills:
         at = rng.uniform(t_min, t_max)
         status, seconds = run(cmd(work / name, a), timeout=at)
         tries.append((status, round(seconds, 2)))
         if status.startswith("failed"):
             break
-        if status == "completed":  # finished before its kill: start over, so every kill hits a run in progress
+        if status == "completed":  # finished before its kill (it resumed far enough): check it, then start over,
+            completed_same.append(same(work / name, ref_dir / name))  # so that every kill hits a run in progress
+            left_after.extend(junk(work))
             remove(work / name)
     resumed_from = progress(stage, work / name)
     final, final_seconds = run(cmd(work / name, a))
     out = work / name
-    identical = final == "completed" and same(out, ref_dir / name)
-    left = [str(p.relative_to(work)) for p in work.iterdir() if p != out] + junk(work)
+    identical = final == "completed" and same(out, ref_dir / name) and all(completed_same)
+    left = [str(p.relative_to(work)) for p in work.iterdir() if p != out] + junk(work) + left_after
     return {
         "stage": stage, "workers": a.workers, "kill_window_s": [round(t_min, 1), round(t_max, 1)],
         "final_run_resumed_from": resumed_from,
         "kills": sum(s == "killed" for s, _ in tries),
         "completed_before_kill": sum(s == "completed" for s, _ in tries),
+        "completed_before_kill_identical": sum(completed_same),
         "failed": [s for s, _ in tries if s.startswith("failed")],
         "final_run": final, "final_run_s": round(final_seconds, 1), "uninterrupted_run_s": round(ref_seconds, 1),
         "campaign_s": round(time.monotonic() - t0, 1), "identical_to_uninterrupted": identical,
@@ -239,7 +242,7 @@ def campaign(stage: str, root: Path, a, rng: random.Random) -> dict:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("stage", choices=[*STAGES, "all"])
+    ap.add_argument("stage", help=f"{' | '.join(STAGES)} | all, or a comma-separated list")
     ap.add_argument("--kills", type=int, default=20)
     ap.add_argument("--window", type=float, nargs=2, default=(0.1, 0.9), metavar=("LO", "HI"),
                     help="kill after U(LO, HI) x the uninterrupted run's seconds")
@@ -261,7 +264,10 @@ def main() -> int:
     rng = random.Random(a.seed)
     root = Path(tempfile.mkdtemp(prefix=f"spartn-kill-{a.stage}-"))
     ok = True
-    for stage in (STAGES if a.stage == "all" else (a.stage,)):
+    stages = STAGES if a.stage == "all" else tuple(a.stage.split(","))
+    if set(stages) - set(STAGES):
+        ap.error(f"unknown stage {sorted(set(stages) - set(STAGES))}: use {', '.join(STAGES)} or all")
+    for stage in stages:
         summary = campaign(stage, root, a, rng)
         if a.keep:
             summary["folder"] = str(root / stage)
