@@ -273,7 +273,8 @@ def evaluate(policy, objects, trials: int, seed: int, out_dir, videos: int = 0, 
         out_dir: output folder (``results.json``, ``videos/*.mp4``).
         videos: number of rollouts (the first ``videos`` trials in order) saved as mp4.
         workers: processes.
-        config: :class:`spartn.sim.scene.SceneConfig` (default: the benchmark's).
+        config: :class:`spartn.sim.scene.SceneConfig` (default: the benchmark's, at the image size a checkpoint
+            was trained on).
         keep_trials: keep ``trials.parts/`` after success.
     Returns:
         the results dict: ``success_rate`` (0–1), ``stderr``, ``per_object`` {name: rate},
@@ -287,13 +288,16 @@ def evaluate(policy, objects, trials: int, seed: int, out_dir, videos: int = 0, 
         raise ValueError(f"trials must be positive, got {trials}")
     objs = objects if (isinstance(objects, list) and objects and isinstance(objects[0], ObjectSpec)) \
         else resolve_objects(objects)
-    cfg = config or SceneConfig()
-    steps_cap = int(max_steps or cfg.max_steps)
     policy_spec = policy if isinstance(policy, str | Path) else None
     pooled = workers > 1 and policy_spec is not None
     # Load the policy here even when workers will load their own: a missing or unreadable checkpoint then
     # fails as one error before any output exists (inside a pool's initializer it was a BrokenProcessPool).
     resolved = make_policy(policy, threads=None if pooled else 1)
+    cfg = config or SceneConfig()
+    size = getattr(resolved, "image_size", None)
+    if config is None and size is not None:  # the wrist camera renders at the size the policy was trained on
+        cfg = SceneConfig(height=int(size[0]), width=int(size[1]))
+    steps_cap = int(max_steps or cfg.max_steps)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     jobs = []

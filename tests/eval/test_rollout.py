@@ -129,3 +129,18 @@ def test_an_in_process_evaluation_builds_a_fresh_scene_every_recycle_episodes_wi
     recycled = evaluate("expert", objs, trials=3, seed=5, out_dir=tmp_path / "recycled", quiet=True, max_steps=6)
     assert len(built) == 3  # 6 episodes: scenes for 1-2, 3-4, 5-6
     assert recycled == once
+
+
+def test_a_checkpoint_is_evaluated_at_the_image_size_it_was_trained_on(tmp_path):
+    """A policy trained on 32x32 demos is evaluated on 32x32 renders (it refused the scene's default 96x96)."""
+    from spartn.policy import TrainConfig, train
+    from tests.policy.synthetic import SMALL_NET, write_synthetic
+
+    ckpt = train(TrainConfig(data=write_synthetic(tmp_path / "d.hdf5", size=32), out=tmp_path / "p", steps=2,
+                             batch=4, quiet=True, **SMALL_NET))
+    r = evaluate(str(ckpt), resolve_objects("cube"), trials=1, seed=0, out_dir=tmp_path / "e", quiet=True,
+                 max_steps=2, videos=1)
+    assert len(r["trials"]) == 1 and 1 <= r["trials"][0]["steps"] <= 2
+    import imageio.v3 as iio
+
+    assert iio.imread(r["videos"][0], index=0).shape[:2] == (32 * 3, 32 * 3)  # frames upscaled 3x by write_video
