@@ -8,19 +8,20 @@
 Each try runs the stage's command (``spartn collect``, ``spartn fit-nerf``, ...) in its own process group and, after
 a time drawn from U(--window) × the uninterrupted run's time (default U(0.1, 0.9): a fixed window in seconds lets
 the start-up eat every try, and no kill then tests a resume), or U(--min, --max) s, ``kill -9``s the whole group
-(main process and workers), as a pre-empted node or the OOM killer would. A try that finishes before its kill counts as completed and its output is removed, so that
-every kill hits a run in progress. After ``--kills`` kills, the same command runs to the end. The script then checks
-that the output equals an uninterrupted run's (made first, in another folder), as must the output of every try that
-finished before its kill (it resumed far enough), and that nothing else is left in the work folder (no ``*.parts/``, no ``*.tmp-*``, no ``started.json``). It prints one JSON line per stage and exits 1 if a
-check fails.
+(main process and workers), as a pre-empted node or the OOM killer would. A try that finishes before its kill
+counts as completed and its output is removed, so that every kill hits a run in progress. After ``--kills`` kills,
+the same command runs to the end. The script then checks that the output equals an uninterrupted run's (made first,
+in another folder), as must the output of every try that finished before its kill (it resumed far enough), and
+that nothing else is left in the work folder (no ``*.parts/``, no ``*.tmp-*``, no ``started.json``). It prints one
+JSON line per stage and exits 1 if a check fails.
 
 What "equals" means per stage:
 - ``collect``, ``augment``: the HDF5 file's bytes.
-- ``fit-nerf``: every field file's bytes.
+- ``fit-nerf``: every field's grids, config and input hash (its ``info`` holds the fit's wall time).
 - ``train`` (``--resume`` on every try): the final checkpoint's weights and step. Its training log holds wall times.
 - ``eval``: ``results.json``'s bytes.
-- ``experiment`` (a tiny ``paper-lite``: collect, fields, augment, BC + SPARTN + one DAgger round, eval): ``results.json``
-  without its wall times, and every policy's weights.
+- ``experiment`` (a tiny ``paper-lite``: collect, fields, augment, BC + SPARTN + one DAgger round, eval):
+  ``results.json`` without its wall times, and every policy's weights.
 
 ``fit-nerf``, ``augment``, ``train`` and ``eval`` start from a collection (and ``eval`` from a policy) this script makes
 first; ``augment`` uses ``--synth oracle`` so it needs no fields.
@@ -134,9 +135,22 @@ def same_weights(a: Path, b: Path) -> bool:
         torch.equal(wa[k], wb[k]) if hasattr(wa[k], "shape") else wa[k] == wb[k] for k in wa)
 
 
-def same_files(a: Path, b: Path, pattern: str) -> bool:
-    fa, fb = sorted(p.relative_to(a) for p in a.rglob(pattern)), sorted(p.relative_to(b) for p in b.rglob(pattern))
-    return bool(fa) and fa == fb and all((a / f).read_bytes() == (b / f).read_bytes() for f in fa)
+def same_fields(a: Path, b: Path) -> bool:
+    """Every field file of ``a`` has ``b``'s grids, config and input hash; ``info`` may differ only in its wall time
+    (``fit_seconds``), so the files' bytes do."""
+    import torch
+
+    fa, fb = sorted(p.name for p in a.glob("*.field")), sorted(p.name for p in b.glob("*.field"))
+    if not fa or fa != fb:
+        return False
+    for name in fa:
+        x, y = (torch.load(d / name, map_location="cpu", weights_only=True) for d in (a, b))
+        for payload in (x, y):
+            payload["info"] = {k: v for k, v in payload.get("info", {}).items() if k != "fit_seconds"}
+        if x.keys() != y.keys() or any(
+                not torch.equal(x[k], y[k]) if isinstance(x[k], torch.Tensor) else x[k] != y[k] for k in x):
+            return False
+    return True
 
 
 def same_experiment(a: Path, b: Path) -> bool:
@@ -161,7 +175,7 @@ def prepare(stage: str, root: Path, a):
         if status != "completed":
             raise RuntimeError(f"source collection {status}")
     if stage == "fit-nerf":
-        return fit_cmd(source), "fields", lambda x, y: same_files(x, y, "*.field")
+        return fit_cmd(source), "fields", same_fields
     if stage == "augment":
         return augment_cmd(source), "out.hdf5", lambda x, y: x.read_bytes() == y.read_bytes()
     if stage == "train":
