@@ -33,7 +33,9 @@ def train_cmd(
                                              help="Feed the remaining time max(H - t, 1)/H to the head.")] = False,
     horizon: Annotated[int, typer.Option(help="H of the time input (GA-DDPG: 20 steps).")] = 20,
     threads: Annotated[int, typer.Option(help="torch threads while training (0: torch's default).")] = 1,
-    ema: Annotated[float, typer.Option(help="EMA decay of the weights per step (0 = off; e.g. 0.999).")] = 0.0,
+    ema: Annotated[float, typer.Option(help="EMA decay of the weights per step (0 = off). It averages over "
+                                       "~1/(1 − decay) steps: keep that well below --steps (0.999 over 2,000 "
+                                       "steps failed: docs/results.md).")] = 0.0,
     lr_schedule: Annotated[str, typer.Option(help="constant | cosine (decays to 0 at --steps).")] = "constant",
     quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
 ):
