@@ -8,8 +8,8 @@ jobs) on the held-out OOD objects and samples the process's resident memory (``V
 episodes, counted from the per-trial resume files. By default the evaluation builds a fresh scene every
 ``RECYCLE_EPISODES`` episodes, as it does; ``--no-recycle`` keeps one scene for all of them, which shows the growth
 that recycling removes. ``--max-steps`` shortens episodes: the growth comes from scene resets, not from steps.
-Prints one JSON line: RSS at the first sample and at the end, the peak, and MB per 1,000 episodes (a least-squares
-slope over the samples).
+Prints one JSON line: RSS at the first sample and at the end, the peak, and MB per 1,000 episodes (least-squares
+slopes over all samples and over the second half, past the warm-up).
 """
 
 from __future__ import annotations
@@ -78,12 +78,15 @@ def main() -> int:
     ep = np.array([s["episodes"] for s in samples], float)
     mb = np.array([s["rss_mb"] for s in samples], float)
     slope = float(np.polyfit(ep, mb, 1)[0] * 1000) if len(samples) > 1 else float("nan")
+    late = ep >= ep.max() / 2 if len(samples) else ep > 0  # past the warm-up (imports, first loads, allocator)
+    slope_late = float(np.polyfit(ep[late], mb[late], 1)[0] * 1000) if late.sum() > 1 else float("nan")
     summary = {
         "episodes": n_obj * trials, "policy": a.policy, "objects": a.objects, "max_steps": a.max_steps,
         "recycle_every": None if a.no_recycle else rollout.RECYCLE_EPISODES,
         "rss_first_mb": samples[0]["rss_mb"] if samples else None, "rss_last_mb": samples[-1]["rss_mb"] if samples
         else None, "rss_peak_mb": float(mb.max()) if samples else None,
-        "mb_per_1000_episodes": round(slope, 2), "seconds": round(time.monotonic() - t0, 1),
+        "mb_per_1000_episodes": round(slope, 2), "mb_per_1000_episodes_second_half": round(slope_late, 2),
+        "seconds": round(time.monotonic() - t0, 1),
     }
     if a.out:
         a.out.write_text(json.dumps({"summary": summary, "samples": samples}, indent=2))

@@ -1,4 +1,4 @@
-"""The runner's train unit resumes a policy killed mid-training from its checkpoint (issue 20), and only under its key."""
+"""The runner's train unit resumes a policy killed mid-training from its checkpoint (issue 20), only under its key."""
 
 from __future__ import annotations
 
