@@ -127,6 +127,10 @@ def _weights(ckpt: Path) -> dict:
     return {"step": c.get("step"), **{k: v for k, v in c["model"].items()}}
 
 
+def same_bytes(a: Path, b: Path) -> bool:
+    return a.read_bytes() == b.read_bytes()
+
+
 def same_weights(a: Path, b: Path) -> bool:
     import torch
 
@@ -166,7 +170,7 @@ def same_experiment(a: Path, b: Path) -> bool:
 def prepare(stage: str, root: Path, a):
     """(command maker, output name, comparison) for ``stage``, making its inputs under ``root`` first."""
     if stage == "collect":
-        return collect_cmd, "out.hdf5", lambda x, y: x.read_bytes() == y.read_bytes()
+        return collect_cmd, "out.hdf5", same_bytes
     if stage == "experiment":
         return experiment_cmd, "run", same_experiment
     source = root / "source.hdf5"
@@ -177,7 +181,7 @@ def prepare(stage: str, root: Path, a):
     if stage == "fit-nerf":
         return fit_cmd(source), "fields", same_fields
     if stage == "augment":
-        return augment_cmd(source), "out.hdf5", lambda x, y: x.read_bytes() == y.read_bytes()
+        return augment_cmd(source), "out.hdf5", same_bytes
     if stage == "train":
         return train_cmd(source), "policy", lambda x, y: same_weights(x / "checkpoint.pt", y / "checkpoint.pt")
     policy = root / "policy"
@@ -185,8 +189,7 @@ def prepare(stage: str, root: Path, a):
         status, _ = run(train_cmd(source)(policy, a))
         if status != "completed":
             raise RuntimeError(f"source policy {status}")
-    return eval_cmd(policy / "checkpoint.pt"), "eval", lambda x, y: (x / "results.json").read_bytes() == (
-        y / "results.json").read_bytes()
+    return eval_cmd(policy / "checkpoint.pt"), "eval", lambda x, y: same_bytes(x / "results.json", y / "results.json")
 
 
 def progress(stage: str, out: Path) -> str:
@@ -275,12 +278,12 @@ def main() -> int:
     a = ap.parse_args()
     if (a.t_min is None) != (a.t_max is None):
         ap.error("give both --min and --max, or neither")
-    rng = random.Random(a.seed)
-    root = Path(tempfile.mkdtemp(prefix=f"spartn-kill-{a.stage}-"))
-    ok = True
     stages = STAGES if a.stage == "all" else tuple(a.stage.split(","))
     if set(stages) - set(STAGES):
         ap.error(f"unknown stage {sorted(set(stages) - set(STAGES))}: use {', '.join(STAGES)} or all")
+    rng = random.Random(a.seed)
+    root = Path(tempfile.mkdtemp(prefix=f"spartn-kill-{a.stage}-"))
+    ok = True
     for stage in stages:
         summary = campaign(stage, root, a, rng)
         if a.keep:

@@ -213,7 +213,8 @@ def _run_trial(job: tuple) -> dict:
 
 
 #: A pooled evaluation worker is replaced after this many episodes, and an in-process evaluation builds a fresh
-#: scene (PyBullet client) as often: each reset grows a client by ~0.1 MB (scripts/rss_probe.py measures it).
+#: scene (PyBullet client) as often. Resets once grew a client by ~0.1 MB each; scripts/rss_probe.py now measures
+#: one process flat over 2,002 episodes (docs/reliability.md), so this only bounds what a future leak could cost.
 RECYCLE_EPISODES = 250
 
 
@@ -293,10 +294,8 @@ def evaluate(policy, objects, trials: int, seed: int, out_dir, videos: int = 0, 
     # Load the policy here even when workers will load their own: a missing or unreadable checkpoint then
     # fails as one error before any output exists (inside a pool's initializer it was a BrokenProcessPool).
     resolved = make_policy(policy, threads=None if pooled else 1)
-    cfg = config or SceneConfig()
-    size = getattr(resolved, "image_size", None)
-    if config is None and size is not None:  # the wrist camera renders at the size the policy was trained on
-        cfg = SceneConfig(height=int(size[0]), width=int(size[1]))
+    size = getattr(resolved, "image_size", None)  # the wrist camera renders at the size the policy was trained on
+    cfg = config or (SceneConfig() if size is None else SceneConfig(height=int(size[0]), width=int(size[1])))
     steps_cap = int(max_steps or cfg.max_steps)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
