@@ -120,7 +120,7 @@ def collect_relabels(policy, objects, seeds, scene_config=None, start_index: int
                 scene.reset(obj, int(s))
                 if hasattr(policy, "reset"):
                     policy.reset()
-                record = rollout_episode(scene, policy, max_steps=max_steps, expert=make_expert(expert))
+                record = rollout_episode(scene, policy, max_steps=max_steps, expert=make_expert(expert, relabel=True))
                 success.append(bool(record.success))
                 demo = relabelled_demo(record, f"demo_{start_index + i}", obj.name)
                 if demo is not None:

@@ -35,6 +35,13 @@ MAX_STEP_POS = 0.025
 MAX_STEP_ROT = 0.12
 AT_GRASP_POS = 0.004
 AT_GRASP_ROT = 0.05
+#: Where :class:`Expert` closes: within 8 mm / 10° of its grasp. scripts/close_region_probe.py measured closing off a
+#: train-object grasp by 5 / 10 / 15 mm (random direction) lift the object 100 / 98 / 90 % of the time, and by
+#: 10 / 15 / 30° 100 / 99 / 100 % (docs/runs/close-region). The 4 mm / 2.9° of AT_GRASP_* (the step-capped
+#: expert's) is where no policy's rollout lands, so DAgger's relabels never said "close" at a reachable state. A
+#: demo is unchanged: its stand-off tail steps are 16 mm, so it still closes at the grasp itself.
+CLOSE_POS = 0.008
+CLOSE_ROT = float(np.deg2rad(10.0))
 ON_LINE_POS = 0.006
 ON_LINE_ROT = 0.06
 TABLE_CLEARANCE = 0.001
@@ -68,11 +75,12 @@ def lowest_gripper_z(Tw: np.ndarray, standoff: float = STANDOFF) -> np.ndarray:
         np.min(np.einsum("gij,kj->gki", Tpre[:, :3, :3], corners)[..., 2], axis=1) + Tpre[:, 2, 3])
 
 
-def grasp_in_world(scene, T_obj_grasp: np.ndarray) -> tuple[np.ndarray, bool]:
-    """(``T_world_grasp``, whether the EE is at it within ``AT_GRASP_POS`` / ``AT_GRASP_ROT``)."""
+def grasp_in_world(scene, T_obj_grasp: np.ndarray, pos_tol: float = AT_GRASP_POS,
+                   rot_tol: float = AT_GRASP_ROT) -> tuple[np.ndarray, bool]:
+    """(``T_world_grasp``, whether the EE is at it within ``pos_tol`` (m) / ``rot_tol`` (rad))."""
     T_world_grasp = scene.object_pose() @ T_obj_grasp
     pos_err, rot_err = pose_error(scene.ee_pose(), T_world_grasp)
-    return T_world_grasp, pos_err < AT_GRASP_POS and rot_err < AT_GRASP_ROT
+    return T_world_grasp, pos_err < pos_tol and rot_err < rot_tol
 
 
 def flat_grasps(scene, T_world_obj: np.ndarray, n_dirs: int = 18) -> np.ndarray:
@@ -104,10 +112,12 @@ def flat_grasps(scene, T_world_obj: np.ndarray, n_dirs: int = 18) -> np.ndarray:
 
 
 class StepCappedExpert:
-    """The earlier re-planning expert (no deadline, per-step caps): ``act(scene) -> (7,)`` normalised action."""
+    """The earlier re-planning expert (no deadline, per-step caps): ``act(scene) -> (7,)`` normalised action.
+    ``relabel`` is accepted as :class:`Expert` takes it and changes nothing: this expert never closes by the clock."""
 
     def __init__(self, standoff: float = STANDOFF, max_step_pos: float = MAX_STEP_POS,
-                 max_step_rot: float = MAX_STEP_ROT, check_ik: int = 30):
+                 max_step_rot: float = MAX_STEP_ROT, check_ik: int = 30, relabel: bool = False):
+        self.relabel = bool(relabel)
         self.standoff = standoff
         self.max_step_pos = max_step_pos
         self.max_step_rot = max_step_rot
@@ -253,7 +263,8 @@ OBJECT_MOVED_POS = 0.005
 OBJECT_MOVED_ROT = 0.05
 #: Grasp-choice modes of :class:`Expert`.
 GRASP_MODES = ("every", "sticky")
-#: Steps past the horizon after which the expert closes wherever it is (the episode then fails honestly).
+#: Steps past the horizon after which the expert closes wherever it is (the episode then fails honestly). Only an
+#: expert that drives its own episode does this; a relabelling expert (``relabel=True``) never closes off the grasp.
 OVERTIME = 4
 
 
@@ -296,17 +307,24 @@ class Expert:
     consistency at off-path states). ``grasp``: ``"every"`` chooses the grasp at every call; ``"sticky"`` keeps it
     while the hand is on the plan (module docstring). ``depth_cost``: the mid-pad contact preference (0: none, the
     rule before 0bd3679, which also picks fingertip contacts).
+
+    ``relabel``: the expert labels states it does not drive (DAgger's rollouts, SPARTN's ``expert`` label rule). It
+    then never closes by the clock: past the deadline the label is still the step to the grasp, and "close" only
+    where the hand is at the grasp. The driving expert (``relabel=False``) closes ``OVERTIME`` steps past the
+    horizon wherever it is, so that its own episode ends; as a label that close is tied to no image (the policy's
+    time input saturates at the deadline), and before this flag it was every DAgger label from step 24 on.
     """
 
     def __init__(self, horizon: int = HORIZON, approach_steps: int = APPROACH_STEPS, standoff: float = STANDOFF,
                  max_hand_rotation: float = MAX_HAND_ROTATION, check_ik: int = 16, grasp: str = "every",
-                 depth_cost: float = DEPTH_COST):
+                 depth_cost: float = DEPTH_COST, relabel: bool = False):
         if not 1 <= approach_steps < horizon:
             raise ValueError(f"need 1 <= approach_steps < horizon, got {approach_steps}, {horizon}")
         if grasp not in GRASP_MODES:
             raise ValueError(f"unknown grasp mode {grasp!r}: choose one of {', '.join(GRASP_MODES)}")
         self.grasp = grasp
         self.depth_cost = float(depth_cost)
+        self.relabel = bool(relabel)
         self.horizon = int(horizon)
         self.approach_steps = int(approach_steps)
         self.standoff = float(standoff)
@@ -405,12 +423,13 @@ class Expert:
         return max(self.horizon - int(scene.num_steps), 1)
 
     def target(self, scene) -> tuple[np.ndarray | None, bool]:
-        """(``T_world_target`` the next waypoint, ``close``: True when the EE is at the grasp or out of time)."""
+        """(``T_world_target`` the next waypoint, ``close``: True when the EE is at the grasp or, unless
+        ``relabel``, out of time)."""
         T_obj_grasp = self._plan(scene)
         if T_obj_grasp is None:
             return None, True
-        T_world_grasp, arrived = grasp_in_world(scene, T_obj_grasp)
-        if arrived or scene.num_steps >= self.horizon + OVERTIME:
+        T_world_grasp, arrived = grasp_in_world(scene, T_obj_grasp, CLOSE_POS, CLOSE_ROT)
+        if arrived or (not self.relabel and scene.num_steps >= self.horizon + OVERTIME):
             return T_world_grasp, True
         return deadline_step(scene.ee_pose(), T_world_grasp, self.remaining(scene), self.standoff,
                              self.approach_steps), False
@@ -434,13 +453,14 @@ EXPERTS = {"deadline": Expert, "deadline-sticky": partial(Expert, grasp="sticky"
            "capped": StepCappedExpert}
 
 
-def make_expert(name: str = "deadline"):
+def make_expert(name: str = "deadline", relabel: bool = False):
     """``"deadline"`` (GA-DDPG's horizon planner, the default), ``"deadline-sticky"`` (the same planner keeping
     its grasp while on the plan), ``"deadline-sticky-anydepth"`` (that, without the mid-pad contact preference:
-    the expert of 2d32ac7) or ``"capped"`` (the earlier expert)."""
+    the expert of 2d32ac7) or ``"capped"`` (the earlier expert). ``relabel``: for labelling states another policy
+    visits (:class:`Expert`)."""
     if name not in EXPERTS:
         raise ValueError(f"unknown expert {name!r}: choose one of {', '.join(EXPERTS)}")
-    return EXPERTS[name]()
+    return EXPERTS[name](relabel=relabel)
 
 
 __all__ = ["EXPERTS", "Expert", "StepCappedExpert", "approach_waypoint", "deadline_step", "make_expert",

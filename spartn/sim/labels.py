@@ -32,7 +32,7 @@ class ExpertLabeler:
 
         if "scene" not in demo.attrs:
             raise DatasetError("<dataset>", demo.name, "attrs/scene", "missing: expert labels need simulator demos")
-        return ExpertLabelState(GraspScene.from_scene_attrs(demo.attrs["scene"]), Expert())
+        return ExpertLabelState(GraspScene.from_scene_attrs(demo.attrs["scene"]), Expert(relabel=True))
 
     def label(self, state: ExpertLabelState, T_world_ee: np.ndarray, step: int) -> np.ndarray:
         out = []

@@ -170,3 +170,28 @@ def test_sticky_and_every_agree_on_a_clean_demo_start(scene):
 def test_unknown_grasp_mode_is_refused():
     with pytest.raises(ValueError, match="grasp mode"):
         Expert(grasp="once")
+
+
+def test_a_relabelling_expert_never_closes_by_the_clock(scene):
+    """Past the deadline the driving expert closes wherever it is (its episode must end); the relabelling one
+    (DAgger, SPARTN's ``expert`` rule) still sends the hand to the grasp, and closes only at it."""
+    from spartn.sim.expert import HORIZON, OVERTIME
+
+    scene.reset(resolve_objects("random_321")[0], 15)
+    T0 = scene.ee_pose()
+    late = HORIZON + OVERTIME + 3
+    scene.teleport(T0, late)
+    T_drive, g_drive = decode_action(Expert().act(scene), scene.action_scale)
+    T_label, g_label = decode_action(Expert(relabel=True).act(scene), scene.action_scale)
+    assert g_drive > 0 and np.allclose(T_drive, np.eye(4))
+    assert g_label < 0 and np.linalg.norm(T_label[:3, 3]) > 0.01
+    # before the deadline the two are one expert
+    scene.teleport(T0, 3)
+    np.testing.assert_allclose(Expert(relabel=True).act(scene), Expert().act(scene), atol=1e-12)
+    # and where a demo closed (at its grasp) it closes too, however late
+    expert = Expert()
+    scene.teleport(T0, 0)
+    while decode_action(action := expert.act(scene), scene.action_scale)[1] < 0:
+        scene.step(action)
+    scene.teleport(scene.ee_pose(), late)
+    assert decode_action(Expert(relabel=True).act(scene), scene.action_scale)[1] > 0
