@@ -195,6 +195,7 @@ class GraspScene:
         self._mask: np.ndarray | None = None
         self.obj: ObjectSpec | None = None
         self.seed: int | None = None
+        self._probe: GraspScene | None = None  # close_would_lift's copy of the world, built on first use
         self._closed = False
 
     # ------------------------------------------------------------------ building the world
@@ -473,6 +474,35 @@ class GraspScene:
         self._steps = int(step)
         return err
 
+    def close_would_lift(self) -> bool:
+        """Whether closing the gripper now would grasp and lift the object: the close of :meth:`step` (g > 0), run
+        in a probe physics client of its own that holds a copy of this state (object pose and velocity, arm and
+        finger joints), so this scene is left exactly as it was. PyBullet's ``saveState``/``restoreState`` is not
+        exact once the fingers have touched the object (a close and restore moved a later lift by 4°), so it is not
+        used. The relabelling expert's close label (issue 16): "close" exactly where a close works, a function of
+        the state that no tolerance around one planned grasp is."""
+        if self._done:
+            return self._success
+        if self._probe is None:
+            self._probe = GraspScene(self.config)
+        probe = self._probe
+        if probe.obj is not self.obj or probe.seed != self.seed:  # another episode: rebuild its copy of the world
+            probe._build_static(probe._sim)
+            probe._load_robot()
+            pos, quat = pos_quat_from_pose(self.object_pose())
+            probe._obj = probe._load_object(probe._sim, self.obj, pos, quat)
+            probe.obj, probe.seed = self.obj, self.seed
+        pos, quat = pb.getBasePositionAndOrientation(self._obj, physicsClientId=self._sim)
+        lin, ang = pb.getBaseVelocity(self._obj, physicsClientId=self._sim)
+        pb.resetBasePositionAndOrientation(probe._obj, pos, quat, physicsClientId=probe._sim)
+        pb.resetBaseVelocity(probe._obj, lin, ang, physicsClientId=probe._sim)
+        probe._set_joints(self._joints())
+        probe._set_fingers(FINGER_OPEN)
+        for j, width in zip(PANDA_FINGER_JOINTS, self.gripper_qpos(), strict=True):
+            pb.resetJointState(probe._robot, j, float(width), physicsClientId=probe._sim)
+        probe._grasp_and_lift()
+        return bool(probe._success)
+
     def joint_positions(self) -> np.ndarray:
         """(7,) the arm's joint angles (radians)."""
         return self._joints().copy()
@@ -566,6 +596,8 @@ class GraspScene:
         if not self._closed:
             for c in (self._sim, self._ren):
                 pb.disconnect(physicsClientId=c)
+            if self._probe is not None:
+                self._probe.close()
             self._closed = True
 
     def __enter__(self) -> GraspScene:

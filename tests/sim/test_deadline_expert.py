@@ -195,3 +195,56 @@ def test_a_relabelling_expert_never_closes_by_the_clock(scene):
         scene.step(action)
     scene.teleport(scene.ee_pose(), late)
     assert decode_action(Expert(relabel=True).act(scene), scene.action_scale)[1] > 0
+
+
+def _to_the_grasp(scene, obj_name, seed):
+    """Reset and run the driving expert until it would close; returns the number of steps taken."""
+    scene.reset(resolve_objects(obj_name)[0], seed)
+    expert, n = Expert(), 0
+    while decode_action(action := expert.act(scene), scene.action_scale)[1] < 0:
+        scene.step(action)
+        n += 1
+    return n
+
+
+@pytest.mark.parametrize("offset", [[0.0, 0.0, 0.0], [0.0, 0.0, -0.03], [0.02, 0.0, 0.0], [0.0, 0.05, -0.05]])
+def test_a_test_close_predicts_the_close_and_leaves_the_scene_as_it_was(scene, offset):
+    """close_would_lift() says what step(close) then scores, and a scene tested three times lifts the object along
+    the same path as one never tested."""
+    n = _to_the_grasp(scene, "random_321", 16)
+    T = scene.ee_pose() @ make_pose(np.eye(3), np.asarray(offset))
+    scene.teleport(T, n)
+    predicted = [scene.close_would_lift() for _ in range(3)]
+    assert not scene.done and not scene.success
+    close = np.r_[np.zeros(6), 1.0]
+    scene.step(close)
+    tested = (scene.success, scene.object_pose(), scene.gripper_qpos())
+    _to_the_grasp(scene, "random_321", 16)
+    scene.teleport(T, n)
+    scene.step(close)
+    assert predicted == [tested[0]] * 3
+    assert scene.success == tested[0]
+    np.testing.assert_allclose(scene.object_pose(), tested[1], atol=1e-9)
+    np.testing.assert_allclose(scene.gripper_qpos(), tested[2], atol=1e-9)
+
+
+def test_the_relabelling_expert_closes_where_a_close_works(scene):
+    """Off its own grasp (here 15 mm back along the approach) the driving expert still moves, while the relabelling
+    one says close exactly when a test close lifts the object; far from every grasp it never tests."""
+    n = _to_the_grasp(scene, "random_321", 16)
+    T_at = scene.ee_pose()
+    outcomes = set()
+    for back in (0.015, 0.03, 0.045):
+        scene.teleport(T_at @ make_pose(np.eye(3), np.array([0.0, 0.0, -back])), n)
+        lifts = scene.close_would_lift()
+        outcomes.add(lifts)
+        assert decode_action(Expert().act(scene), scene.action_scale)[1] < 0
+        assert (decode_action(Expert(relabel=True).act(scene), scene.action_scale)[1] > 0) == lifts
+    assert outcomes == {True, False}  # the probe crosses the edge of the region
+    scene.teleport(scene.T_world_ee0, 0)
+    expert = Expert(relabel=True)
+    scene.close_would_lift = lambda: pytest.fail("tested far from every grasp")
+    try:
+        assert not expert.closable(scene)
+    finally:
+        del scene.close_would_lift
