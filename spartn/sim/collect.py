@@ -180,7 +180,9 @@ def _episodes(jobs: list[tuple], init_args: tuple, workers: int) -> Iterator[tup
 def collection_digest(objs: list[ObjectSpec], seed: int, dart: bool, depth: bool, config: dict,
                       expert: str) -> str:
     """Identity of a collection's episodes: everything that fixes episode ``i`` except ``i`` (so a run with
-    more ``--episodes`` reuses the first ones), the object files' sizes and mtimes, and the code version."""
+    more ``--episodes`` reuses the first ones), the object files' sizes and mtimes, the code version and the
+    simulator's sources (:func:`code_fingerprint`: before it was here, a finished file or shard made by other
+    simulator code was reused, whatever the runner's own key said)."""
     files = []
     for o in objs:
         try:
@@ -189,7 +191,7 @@ def collection_digest(objs: list[ObjectSpec], seed: int, dart: bool, depth: bool
         except OSError:
             files.append(None)
     return digest({"objects": [o.to_dict() for o in objs], "files": files, "seed": int(seed), "dart": bool(dart),
-                   "depth": bool(depth), "config": config, "expert": expert, "spartn_version": SPARTN_VERSION})
+                   "depth": bool(depth), "config": config, "expert": expert, "spartn_version": SPARTN_VERSION, "sim_code": code_fingerprint()})
 
 
 def collect(objects, episodes: int, seed: int, out, dart: bool = False, workers: int = 1, image_size: int = 96,

@@ -76,6 +76,26 @@ def test_an_interrupted_collection_resumes_per_episode_to_the_same_bytes(tmp_pat
     assert ran == [] and out.read_bytes() == reference
 
 
+def test_a_collection_made_by_other_simulator_code_is_not_reused(tmp_path, monkeypatch, reference):
+    """Neither a finished file nor its shards are the answer once spartn/sim's sources (or pybullet) changed."""
+    out = tmp_path / "demos.hdf5"
+    out.write_bytes(reference)
+    real = collect_mod.run_expert_episode
+    ran = []
+    monkeypatch.setattr(collect_mod, "run_expert_episode", lambda *a, **kw: ran.append(kw["name"]) or real(*a, **kw))
+    collect(out=out, keep_shards=True, **ARGS)
+    assert ran == [] and out.read_bytes() == reference  # the same code: nothing runs
+    monkeypatch.setattr(collect_mod, "code_fingerprint", lambda: "other simulator code")
+    collect(out=out, keep_shards=True, **ARGS)
+    assert ran == [f"demo_{i}" for i in range(EPISODES)]
+    ran.clear()
+    out.unlink()  # only the other code's shards are left: they are not reused either
+    monkeypatch.undo()
+    monkeypatch.setattr(collect_mod, "run_expert_episode", lambda *a, **kw: ran.append(kw["name"]) or real(*a, **kw))
+    collect(out=out, **ARGS)
+    assert ran == [f"demo_{i}" for i in range(EPISODES)] and out.read_bytes() == reference
+
+
 def test_kill_9_of_the_process_group_then_the_same_command_completes_identically(tmp_path, reference):
     """``kill -9`` of a ``--workers 2`` collection (main process and workers) once an episode is in; the rerun,
     with one worker, reuses that episode's shard, sweeps the dead writers' temp files and writes the same bytes."""
