@@ -38,8 +38,9 @@ def _init(ckpt: str) -> None:
 def _nearest_grasp(scene, expert, T_world_ee) -> list[float] | None:
     """(m, rad) from the hand to the object's grasp nearest it in units of the close tolerance (any candidate, not
     only the one the expert chose: a policy may close at another good grasp)."""
-    from spartn.sim.expert import CLOSE_POS, CLOSE_ROT
     from scipy.spatial.transform import Rotation
+
+    from spartn.sim.expert import CLOSE_POS, CLOSE_ROT
 
     G, _ = expert.candidates(scene)
     if len(G) == 0:

@@ -191,7 +191,8 @@ def collection_digest(objs: list[ObjectSpec], seed: int, dart: bool, depth: bool
         except OSError:
             files.append(None)
     return digest({"objects": [o.to_dict() for o in objs], "files": files, "seed": int(seed), "dart": bool(dart),
-                   "depth": bool(depth), "config": config, "expert": expert, "spartn_version": SPARTN_VERSION, "sim_code": code_fingerprint()})
+                   "depth": bool(depth), "config": config, "expert": expert, "spartn_version": SPARTN_VERSION,
+                   "sim_code": code_fingerprint()})
 
 
 def collect(objects, episodes: int, seed: int, out, dart: bool = False, workers: int = 1, image_size: int = 96,
