@@ -68,7 +68,7 @@ def _episode(job: tuple) -> dict:
     last_grasp = None
     while not scene.done and scene.num_steps < max_steps:
         image, T_world_ee = scene.observe()
-        if closable_step is None and expert.closable(scene):
+        if closable_step is None and scene.closable():
             closable_step = scene.num_steps
             if env_close:  # the environment closes here, by its rule (the test close just said it lifts)
                 scene.step(np.r_[np.zeros(6), 1.0])

@@ -19,6 +19,13 @@ def _objects_or_fail(spec: str):
         raise SpartnInputError(str(err)) from None
 
 
+def _close_or_fail(close: str) -> None:
+    from spartn.sim.scene import CLOSE_MODES
+
+    if close not in CLOSE_MODES:
+        raise SpartnInputError(f"--close {close!r}: choose one of {', '.join(CLOSE_MODES)}")
+
+
 @app.command()
 def collect(
     objects: Annotated[str, typer.Option(
@@ -38,6 +45,9 @@ def collect(
     keep_shards: Annotated[bool, typer.Option(
         "--keep-shards", help="Keep OUT.parts/ (one shard per episode) after the merge; by default it is removed. "
                               "A killed run resumes from them either way.")] = False,
+    close: Annotated[str, typer.Option(
+        help="Who closes the gripper: policy (the action's g > 0) | env (GA-DDPG's protocol: the policy only moves, "
+             "the scene closes where a close lifts the object).")] = "policy",
 ):
     """Collect scripted-expert grasping demonstrations in the bundled PyBullet benchmark (resumes per episode)."""
     from spartn.data import validate as validate_file
@@ -46,10 +56,11 @@ def collect(
 
     if expert not in EXPERTS:
         raise SpartnInputError(f"--expert {expert!r}: choose one of {', '.join(EXPERTS)}")
+    _close_or_fail(close)
     objs = _objects_or_fail(objects)
     path = run_collect(objs, episodes, seed, out, dart=dart, workers=workers,
                        image_size=image_size, depth=depth, quiet=quiet, expert=expert,
-                       keep_shards=keep_shards)
+                       keep_shards=keep_shards, close=close)
     s = validate_file(path)
     rate = "unknown" if s["success_rate"] is None else f"{100 * s['success_rate']:.1f}%"
     typer.echo(f"wrote {path}: {s['demos']} demos, {s['steps']} steps, expert success {rate}")
@@ -66,6 +77,9 @@ def eval_cmd(
     videos: Annotated[int, typer.Option(min=0, help="Save the first K rollouts as mp4.")] = 0,
     workers: Annotated[int, typer.Option(min=1, help="Worker processes.")] = 1,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+    close: Annotated[str, typer.Option(
+        help="Who closes the gripper: policy (the action's g > 0) | env (GA-DDPG's protocol: the policy only moves, "
+             "the scene closes where a close lifts the object).")] = "policy",
 ):
     """Closed-loop evaluation: success rate per object, written to OUT/results.json and printed as a table."""
     from rich.console import Console
@@ -74,8 +88,9 @@ def eval_cmd(
 
     if policy not in ("expert", "random") and not Path(policy).exists():
         raise SpartnInputError(f"--policy {policy!r}: not expert, random, nor an existing checkpoint")
+    _close_or_fail(close)
     objs = _objects_or_fail(objects)
-    results = evaluate(policy, objs, trials, seed, out, videos=videos, workers=workers, quiet=quiet)
+    results = evaluate(policy, objs, trials, seed, out, videos=videos, workers=workers, quiet=quiet, close=close)
     results["objects"] = objects
     Console().print(results_table(results, title=f"{policy} on {objects} ({trials} trials/object, seed {seed})"))
     typer.echo(f"success rate: {100 * results['success_rate']:.1f}% ({out / 'results.json'})")

@@ -257,7 +257,8 @@ def _finish_trial(out_dir, job: tuple, record: dict, key: str | None) -> dict:
 
 
 def evaluate(policy, objects, trials: int, seed: int, out_dir, videos: int = 0, workers: int = 1,
-             quiet: bool = False, config=None, max_steps: int | None = None, keep_trials: bool = False) -> dict:
+             quiet: bool = False, config=None, max_steps: int | None = None, keep_trials: bool = False,
+             close: str = "policy") -> dict:
     """Evaluate ``policy`` on ``trials`` trials per object; write ``out_dir/results.json`` (+ videos).
 
     Resumes per trial: each finished trial is kept in ``out_dir/trials.parts/`` (tagged with the policy's
@@ -277,6 +278,7 @@ def evaluate(policy, objects, trials: int, seed: int, out_dir, videos: int = 0, 
         config: :class:`spartn.sim.scene.SceneConfig` (default: the benchmark's, at the image size a checkpoint
             was trained on).
         keep_trials: keep ``trials.parts/`` after success.
+        close: who closes the gripper, ``"policy"`` or ``"env"`` (:attr:`SceneConfig.close`; without ``config``).
     Returns:
         the results dict: ``success_rate`` (0–1), ``stderr``, ``per_object`` {name: rate},
         ``trials`` [{object, trial, seed, success, steps}], ``policy``, ``objects``, ``seed``, ``n_trials``,
@@ -295,7 +297,8 @@ def evaluate(policy, objects, trials: int, seed: int, out_dir, videos: int = 0, 
     # fails as one error before any output exists (inside a pool's initializer it was a BrokenProcessPool).
     resolved = make_policy(policy, threads=None if pooled else 1)
     size = getattr(resolved, "image_size", None)  # the wrist camera renders at the size the policy was trained on
-    cfg = config or (SceneConfig() if size is None else SceneConfig(height=int(size[0]), width=int(size[1])))
+    cfg = config or (SceneConfig(close=close) if size is None
+                     else SceneConfig(height=int(size[0]), width=int(size[1]), close=close))
     steps_cap = int(max_steps or cfg.max_steps)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

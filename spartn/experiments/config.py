@@ -36,6 +36,7 @@ def _parse_value(text: str):
 #: rule (``label``: the paper's Eq. 6, ``label_k``: 3) and the per-stage Ray requests of ``[resources]``. The
 #: runner passes each on only when it is set, so runs made before the key existed keep their cache keys.
 OPTIONAL_KEYS = {
+    "collect": ("close",),
     "nerf": ("device",),
     "augment": ("label", "label_k"),
     "train": ("device", "ema", "lr_schedule"),

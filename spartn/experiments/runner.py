@@ -240,6 +240,7 @@ def _eval_job(job: dict) -> dict:
         videos=job["videos"],
         workers=1,
         quiet=True,
+        close=job.get("close", "policy"),
     )
     Cache.mark(unit, key, {"success_rate": result["success_rate"], "episodes": len(result["trials"])})
     return result
@@ -327,6 +328,7 @@ def run_experiment(
             image_size=int(col["image_size"]),
             quiet=quiet,
             expert=str(col.get("expert", "deadline")),
+            close=str(col.get("close", "policy")),
         )
         if need_dart:
             collect(
@@ -339,6 +341,7 @@ def run_experiment(
                 image_size=int(col["image_size"]),
                 quiet=quiet,
                 expert=str(col.get("expert", "deadline")),
+                close=str(col.get("close", "policy")),
             )
         from spartn.data import validate
 
@@ -545,6 +548,8 @@ def run_experiment(
                         "out": str(unit),
                         "videos": int(ev.get("videos", 0)) if seed == seeds[0] else 0,
                     }
+                    if col.get("close", "policy") != "policy":  # only then: earlier runs keep their eval keys
+                        job["close"] = str(col["close"])
                     if ckpt not in digests:  # one hash per checkpoint, however many sets evaluate it
                         digests[ckpt] = file_digest(ckpt)
                     rel = {"checkpoint": os.path.relpath(ckpt, out), "out": os.path.relpath(unit, out)}

@@ -197,7 +197,7 @@ def collection_digest(objs: list[ObjectSpec], seed: int, dart: bool, depth: bool
 
 def collect(objects, episodes: int, seed: int, out, dart: bool = False, workers: int = 1, image_size: int = 96,
             depth: bool = False, quiet: bool = False, config=None, expert: str = "deadline",
-            keep_shards: bool = False) -> Path:
+            keep_shards: bool = False, close: str = "policy") -> Path:
     """Collect ``episodes`` expert demonstrations into a DESIGN §3 file at ``out`` (atomic write), resumably.
 
     Every episode is written to ``<out>.parts/demo_<i>.hdf5`` when it ends; a run with the same settings reuses
@@ -215,6 +215,7 @@ def collect(objects, episodes: int, seed: int, out, dart: bool = False, workers:
         expert: ``"deadline"`` (GA-DDPG's 20-step planner, the default) or ``"capped"`` (the earlier expert);
             see :mod:`spartn.sim.expert`.
         keep_shards: keep ``<out>.parts/`` after the merge (by default it is removed).
+        close: who closes the gripper, ``"policy"`` or ``"env"`` (:attr:`SceneConfig.close`; without ``config``).
     Returns:
         the output path.
     """
@@ -227,7 +228,7 @@ def collect(objects, episodes: int, seed: int, out, dart: bool = False, workers:
         raise ValueError(f"unknown expert {expert!r}: choose one of {', '.join(EXPERTS)}")
     objs = objects if (isinstance(objects, list) and objects and isinstance(objects[0], ObjectSpec)) \
         else resolve_objects(objects)
-    cfg = config or SceneConfig(height=image_size, width=image_size)
+    cfg = config or SceneConfig(height=image_size, width=image_size, close=close)
     probe = GraspScene(cfg)
     camera, mask = probe.camera_info(), probe.gripper_mask()
     probe.close()

@@ -42,9 +42,6 @@ AT_GRASP_ROT = 0.05
 #: demo is unchanged: its stand-off tail steps are 16 mm, so it still closes at the grasp itself.
 CLOSE_POS = 0.008
 CLOSE_ROT = float(np.deg2rad(10.0))
-#: A relabelling expert also says "close" wherever a test close (:meth:`GraspScene.close_would_lift`) lifts the
-#: object; it runs only where one of the object's grasps is within this distance of the hand (a test costs ~0.1 s).
-LIFT_TEST_RADIUS = 0.06
 ON_LINE_POS = 0.006
 ON_LINE_ROT = 0.06
 TABLE_CLEARANCE = 0.001
@@ -313,10 +310,10 @@ class Expert:
 
     ``relabel``: the expert labels states it does not drive (DAgger's rollouts, SPARTN's ``expert`` label rule). It
     then never closes by the clock: past the deadline the label is still the step to the grasp. And it says "close"
-    wherever a close works (:meth:`closable`), not only at its own grasp, where no rollout lands. The driving expert
-    (``relabel=False``) closes ``OVERTIME`` steps past the horizon wherever it is, so that its own episode ends; as a
-    label that close is tied to no image (the policy's time input saturates at the deadline), and before this flag
-    it was every DAgger label from step 24 on.
+    wherever a close works (:meth:`GraspScene.closable`), not only at its own grasp, where no rollout lands. The
+    driving expert (``relabel=False``) closes ``OVERTIME`` steps past the horizon wherever it is, so that its own
+    episode ends; as a label that close is tied to no image (the policy's time input saturates at the deadline),
+    and before this flag it was every DAgger label from step 24 on.
     """
 
     def __init__(self, horizon: int = HORIZON, approach_steps: int = APPROACH_STEPS, standoff: float = STANDOFF,
@@ -421,17 +418,6 @@ class Expert:
                                       strict=True))
         return moved or off
 
-    def closable(self, scene) -> bool:
-        """Whether a close here lifts the object: a test close (:meth:`GraspScene.close_would_lift`), run where one
-        of the object's grasps is within ``LIFT_TEST_RADIUS`` of the hand."""
-        G, _ = self.candidates(scene)
-        if len(G) == 0:
-            return False
-        grasp_points = np.einsum("ij,gj->gi", scene.object_pose(), G[:, :, 3])[:, :3]
-        if np.min(np.linalg.norm(grasp_points - scene.ee_pose()[:3, 3], axis=1)) > LIFT_TEST_RADIUS:
-            return False
-        return scene.close_would_lift()
-
     # ------------------------------------------------------------------ acting
     def remaining(self, scene) -> int:
         """Steps left to the deadline at the scene's current step: ``max(horizon − t, 1)``."""
@@ -445,7 +431,7 @@ class Expert:
             return None, True
         T_world_grasp, arrived = grasp_in_world(scene, T_obj_grasp, CLOSE_POS, CLOSE_ROT)
         if self.relabel and not arrived:
-            arrived = self.closable(scene)
+            arrived = scene.closable()
         if arrived or (not self.relabel and scene.num_steps >= self.horizon + OVERTIME):
             return T_world_grasp, True
         return deadline_step(scene.ee_pose(), T_world_grasp, self.remaining(scene), self.standoff,

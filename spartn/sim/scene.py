@@ -37,6 +37,10 @@ from spartn.geometry import (
 from spartn.sim.objects import ObjectSpec, object_geometry
 
 #: IK accuracy of :meth:`GraspScene.set_ee_pose` / :meth:`GraspScene.step` (position metres, rotation radians).
+#: Who closes the gripper (:attr:`SceneConfig.close`).
+CLOSE_MODES = ("policy", "env")
+#: :meth:`GraspScene.closable` runs its test close only where one of the object's grasps is within this distance.
+LIFT_TEST_RADIUS = 0.06
 IK_TOLERANCE_POS = 1e-3
 IK_TOLERANCE_ROT = 5e-3
 
@@ -98,6 +102,11 @@ class SceneConfig:
     T_ee_cam: list = field(default_factory=lambda: _default_T_ee_cam().tolist())
     action_scale: list = field(default_factory=lambda: DEFAULT_ACTION_SCALE.tolist())
     max_steps: int = 40
+    #: Who closes the gripper. ``"policy"``: the action's g > 0 closes and lifts (our benchmark's rule so far).
+    #: ``"env"``: GA-DDPG's protocol (``env/panda_scene.py``, ``_termination`` then ``retract``): g is ignored, the
+    #: policy only moves, and the environment closes and lifts after the first step that leaves the hand where a
+    #: close lifts the object (:meth:`GraspScene.closable`; GA-DDPG's own rule is a depth heuristic).
+    close: str = "policy"
     #: How the first EE pose is drawn: ``"gaddpg"`` (GA-DDPG's ``_sample_ef``: polar angle 0–``ee_polar_deg``
     #: from the vertical, azimuth within ±``ee_azimuth_deg`` of the object→robot direction, ±3 cm jitter, clipped
     #: to a box in front of the robot) or ``"legacy"`` (elevation ``ee_elevation_deg`` and a random roll, the
@@ -179,6 +188,8 @@ class GraspScene:
 
     def __init__(self, config: SceneConfig | None = None):
         self.config = config or SceneConfig()
+        if self.config.close not in CLOSE_MODES:
+            raise ValueError(f"unknown close mode {self.config.close!r}: choose one of {', '.join(CLOSE_MODES)}")
         self.T_ee_cam = np.asarray(self.config.T_ee_cam, dtype=np.float64)
         self.action_scale = np.asarray(self.config.action_scale, dtype=np.float64)
         self.K = intrinsics(self.config.height, self.config.width, self.config.fov)
@@ -385,7 +396,8 @@ class GraspScene:
 
         ``g ≤ 0``: move the EE to ``T_world_ee @ T_ee_eedes`` (IK teleport; if the hand touches the object a few
         physics substeps let the object react). ``g > 0``: close the fingers, lift 10 × 3 cm, score success
-        (object raised > 8 cm) and end the episode. The episode also ends after ``max_steps`` actions.
+        (object raised > 8 cm) and end the episode. The episode also ends after ``max_steps`` actions. With
+        ``config.close == "env"`` g is ignored and the scene closes by its own rule (:class:`SceneConfig`).
         """
         if self._done:
             return True
@@ -398,12 +410,16 @@ class GraspScene:
         if self._done:
             return True
         self._steps += 1
-        if gripper > 0:
+        if gripper > 0 and self.config.close == "policy":
+            self._grasp_and_lift()
+            self._done = True
+            return True
+        self.set_ee_pose(self.ee_pose() @ np.asarray(T_ee_eedes, dtype=np.float64))
+        self._react_to_contact()
+        if self.config.close == "env" and self.closable():
             self._grasp_and_lift()
             self._done = True
         else:
-            self.set_ee_pose(self.ee_pose() @ np.asarray(T_ee_eedes, dtype=np.float64))
-            self._react_to_contact()
             self._done = self._steps >= self.config.max_steps
         return self._done
 
@@ -473,6 +489,22 @@ class GraspScene:
         err = self.set_ee_pose(T_world_ee)
         self._steps = int(step)
         return err
+
+    def closable(self, radius: float = LIFT_TEST_RADIUS) -> bool:
+        """Whether a close here lifts the object: :meth:`close_would_lift`, run only where one of the object's
+        grasps (:func:`spartn.sim.grasps.load_grasps`) is within ``radius`` of the hand (a test costs ~0.1 s)."""
+        from spartn.sim.grasps import load_grasps
+
+        if self._done or self.obj is None:
+            return False
+        G = load_grasps(self.obj)[0]
+        if len(G):
+            points = np.einsum("ij,gj->gi", self.object_pose(), G[:, :, 3])[:, :3]
+            if np.min(np.linalg.norm(points - self.ee_pose()[:3, 3], axis=1)) > radius:
+                return False
+        elif np.linalg.norm(self.object_pose()[:3, 3] - self.ee_pose()[:3, 3]) > radius:
+            return False  # a flat object without antipodal grasps: its centroid stands in
+        return self.close_would_lift()
 
     def close_would_lift(self) -> bool:
         """Whether closing the gripper now would grasp and lift the object: the close of :meth:`step` (g > 0), run

@@ -140,7 +140,8 @@ def _fake_stages(monkeypatch, calls: list):
     import spartn.policy
     import spartn.sim.collect
 
-    def collect(objects, episodes, seed, out, dart=False, workers=1, image_size=96, quiet=False, expert="deadline"):
+    def collect(objects, episodes, seed, out, dart=False, workers=1, image_size=96, quiet=False, expert="deadline",
+                close="policy"):
         calls.append(("collect", Path(out).name))
         Path(out).parent.mkdir(parents=True, exist_ok=True)
         Path(out).write_text(_json.dumps([objects, episodes, seed, dart, image_size]))
@@ -267,6 +268,38 @@ def test_other_simulator_code_recollects_and_only_changed_demos_rerun_the_rest(t
     monkeypatch.setattr(spartn.sim.collect, "collect", other_demos)
     monkeypatch.setattr(spartn.sim.collect, "code_fingerprint", lambda: "third-code")
     assert rerun() == collects | downstream
+
+
+def test_the_close_mode_reaches_collect_and_eval_and_keys_only_runs_that_set_it(tmp_path, monkeypatch):
+    """``--set collect.close=env`` collects both demo files and evaluates every policy under the env close, and
+    setting it on a finished run reruns every stage (the keys of runs that never set it are pinned by the test
+    below)."""
+    import spartn.eval.rollout
+    import spartn.sim.collect
+
+    calls: list = []
+    _fake_stages(monkeypatch, calls)
+    seen = {"collect": [], "eval": []}
+    fake_collect, fake_eval = spartn.sim.collect.collect, spartn.eval.rollout.evaluate
+
+    def collect(*a, close="policy", **kw):
+        seen["collect"].append(close)
+        return fake_collect(*a, **kw)
+
+    def evaluate(*a, close="policy", **kw):
+        seen["eval"].append(close)
+        return fake_eval(*a, **kw)
+
+    monkeypatch.setattr(spartn.sim.collect, "collect", collect)
+    monkeypatch.setattr(spartn.eval.rollout, "evaluate", evaluate)
+    base = ["collect.dart_episodes=1", "methods.run=['bc']", "experiment.workers=1"]
+    run_experiment("quick", tmp_path / "run", overrides=base, quiet=True)
+    assert set(seen["collect"]) == {"policy"} and set(seen["eval"]) == {"policy"}
+    calls.clear()
+    seen = {"collect": [], "eval": []}
+    run_experiment("quick", tmp_path / "run", overrides=base + ["collect.close=env"], quiet=True)
+    assert seen["collect"] == ["env", "env"] and seen["eval"] and set(seen["eval"]) == {"env"}
+    assert {c[0] for c in calls} >= {"collect", "train", "eval"}
 
 
 def test_the_simulator_fingerprint_follows_its_sources(tmp_path, monkeypatch):

@@ -242,9 +242,8 @@ def test_the_relabelling_expert_closes_where_a_close_works(scene):
         assert (decode_action(Expert(relabel=True).act(scene), scene.action_scale)[1] > 0) == lifts
     assert outcomes == {True, False}  # the probe crosses the edge of the region
     scene.teleport(scene.T_world_ee0, 0)
-    expert = Expert(relabel=True)
     scene.close_would_lift = lambda: pytest.fail("tested far from every grasp")
     try:
-        assert not expert.closable(scene)
+        assert not scene.closable()
     finally:
         del scene.close_would_lift
