@@ -19,6 +19,10 @@ def _objects_or_fail(spec: str):
         raise SpartnInputError(str(err)) from None
 
 
+CLOSE_HELP = ("Who closes the gripper: policy (the action's g > 0) | env (GA-DDPG's protocol: the policy only moves, "
+              "the scene closes where a close lifts the object).")
+
+
 def _close_or_fail(close: str) -> None:
     from spartn.sim.scene import CLOSE_MODES
 
@@ -45,9 +49,7 @@ def collect(
     keep_shards: Annotated[bool, typer.Option(
         "--keep-shards", help="Keep OUT.parts/ (one shard per episode) after the merge; by default it is removed. "
                               "A killed run resumes from them either way.")] = False,
-    close: Annotated[str, typer.Option(
-        help="Who closes the gripper: policy (the action's g > 0) | env (GA-DDPG's protocol: the policy only moves, "
-             "the scene closes where a close lifts the object).")] = "policy",
+    close: Annotated[str, typer.Option(help=CLOSE_HELP)] = "policy",
 ):
     """Collect scripted-expert grasping demonstrations in the bundled PyBullet benchmark (resumes per episode)."""
     from spartn.data import validate as validate_file
@@ -77,9 +79,7 @@ def eval_cmd(
     videos: Annotated[int, typer.Option(min=0, help="Save the first K rollouts as mp4.")] = 0,
     workers: Annotated[int, typer.Option(min=1, help="Worker processes.")] = 1,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
-    close: Annotated[str, typer.Option(
-        help="Who closes the gripper: policy (the action's g > 0) | env (GA-DDPG's protocol: the policy only moves, "
-             "the scene closes where a close lifts the object).")] = "policy",
+    close: Annotated[str, typer.Option(help=CLOSE_HELP)] = "policy",
 ):
     """Closed-loop evaluation: success rate per object, written to OUT/results.json and printed as a table."""
     from rich.console import Console

@@ -37,12 +37,12 @@ from spartn.geometry import (
 from spartn.sim.objects import ObjectSpec, object_geometry
 
 #: IK accuracy of :meth:`GraspScene.set_ee_pose` / :meth:`GraspScene.step` (position metres, rotation radians).
+IK_TOLERANCE_POS = 1e-3
+IK_TOLERANCE_ROT = 5e-3
 #: Who closes the gripper (:attr:`SceneConfig.close`).
 CLOSE_MODES = ("policy", "env")
 #: :meth:`GraspScene.closable` runs its test close only where one of the object's grasps is within this distance.
 LIFT_TEST_RADIUS = 0.06
-IK_TOLERANCE_POS = 1e-3
-IK_TOLERANCE_ROT = 5e-3
 
 #: Table top at z = 0; the floor 25 cm below it (never coplanar, so TinyRenderer cannot z-fight them), so views
 #: past the table edge see textured floor rather than the renderer's white void.
