@@ -26,13 +26,15 @@ import numpy as np
 _W: dict = {}
 
 
-def _init(ckpt: str) -> None:
+def _init(ckpt: str, env_close: bool) -> None:
     from spartn.eval.rollout import make_policy
     from spartn.sim.scene import GraspScene, SceneConfig
 
     policy = make_policy(ckpt, threads=1)
     h, w = policy.image_size
-    _W.update(scene=GraspScene(SceneConfig(height=int(h), width=int(w))), policy=policy)
+    close = "env" if env_close else "policy"
+    _W.update(scene=GraspScene(SceneConfig(height=int(h), width=int(w), close=close)), policy=policy,
+              env_close=env_close)
 
 
 def _nearest_grasp(scene, expert, T_world_ee) -> list[float] | None:
@@ -58,8 +60,8 @@ def _episode(job: tuple) -> dict:
     from spartn.sim.objects import ObjectSpec
     from spartn.sim.scene import pose_error
 
-    obj_dict, trial, seed, max_steps, env_close = job
-    scene, policy = _W["scene"], _W["policy"]
+    obj_dict, trial, seed, max_steps = job
+    scene, policy, env_close = _W["scene"], _W["policy"], _W["env_close"]
     scene.reset(ObjectSpec.from_dict(obj_dict), seed)
     if hasattr(policy, "reset"):
         policy.reset()
@@ -68,11 +70,8 @@ def _episode(job: tuple) -> dict:
     last_grasp = None
     while not scene.done and scene.num_steps < max_steps:
         image, T_world_ee = scene.observe()
-        if closable_step is None and scene.closable():
+        if not env_close and closable_step is None and scene.closable():  # (an env-close scene tests it itself)
             closable_step = scene.num_steps
-            if env_close:  # the environment closes here, by its rule (the test close just said it lifts)
-                scene.step(np.r_[np.zeros(6), 1.0])
-                break
         label = expert.act(scene)
         if last_grasp is not None and expert._T_obj_grasp is not None and \
                 not np.allclose(last_grasp, expert._T_obj_grasp):
@@ -80,7 +79,7 @@ def _episode(job: tuple) -> dict:
         last_grasp = expert._T_obj_grasp
         action = np.asarray(policy.act(image, T_world_ee, step=scene.num_steps), dtype=np.float64)
         if env_close:
-            action[6] = -1.0  # the policy moves; closing is not its call
+            action[6] = -1.0  # the scene ignores g; so does the bookkeeping below (no close of the policy's)
         (T_p, g_p), (T_e, _) = decode_action(action, scene.action_scale), decode_action(label, scene.action_scale)
         if g_p > 0:
             close_err = _nearest_grasp(scene, expert, T_world_ee)
@@ -89,6 +88,9 @@ def _episode(job: tuple) -> dict:
             trans_err.append(1000.0 * e_pos)
             rot_err.append(math.degrees(e_rot))
         scene.step(action)
+    if env_close and scene.done and (scene.success or scene.num_steps < max_steps):
+        closable_step = scene.num_steps  # the scene closed after this step (a failed close on the last step reads
+        # as capped)
     if scene.success:
         outcome = "success"
     elif close_err is None:
@@ -113,10 +115,10 @@ def probe(ckpt: str, object_set: str, trials: int, seed: int, workers: int, max_
     from spartn.eval.rollout import trial_seed
     from spartn.sim.objects import resolve_objects
 
-    jobs = [(o.to_dict(), t, trial_seed(seed, o.name, t), max_steps, env_close)
+    jobs = [(o.to_dict(), t, trial_seed(seed, o.name, t), max_steps)
             for o in resolve_objects(object_set) for t in range(trials)]
     with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init,
-                             initargs=(ckpt,)) as pool:
+                             initargs=(ckpt, env_close)) as pool:
         episodes = list(pool.map(_episode, jobs, chunksize=1))
     outcomes = [e["outcome"] for e in episodes]
     closes = [e for e in episodes if e["close_mm"] is not None]
