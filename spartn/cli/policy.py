@@ -101,6 +101,9 @@ def dagger_cmd(
     time_input: Annotated[bool, typer.Option("--time-input/--no-time-input",
                                              help="Policies get the remaining time max(H - t, 1)/H.")] = False,
     horizon: Annotated[int, typer.Option(min=1, help="H of the time input.")] = 20,
+    label_steps: Annotated[str | None, typer.Option(
+        help="FIRST,STOP: relabel only rollout steps FIRST <= t < STOP (GA-DDPG's window: 6,12); "
+             "default every visited step.")] = None,
     device: Annotated[str | None, typer.Option(help="torch device of the retraining (default cpu).")] = None,
     quiet: Annotated[bool, typer.Option(help="No progress bars.")] = False,
 ):
@@ -115,9 +118,19 @@ def dagger_cmd(
         raise SpartnInputError(f"--encoder {encoder!r} / --loss {loss!r}: choose conv|resnet18, mse|point-matching")
     if init_policy is not None and not init_policy.exists():
         raise SpartnInputError(f"{init_policy}: no such file")
+    window = None
+    if label_steps is not None:
+        try:
+            first, stop = (int(v) for v in label_steps.split(","))
+        except ValueError:
+            raise SpartnInputError(f"--label-steps {label_steps!r}: expected FIRST,STOP (two integers)") from None
+        if not 0 <= first < stop:
+            raise SpartnInputError(f"--label-steps {label_steps!r}: need 0 <= FIRST < STOP")
+        window = (first, stop)
     cfg = DaggerConfig(data=data, out=out, objects=objects, rounds=rounds, episodes_per_round=episodes_per_round,
                        steps=steps, encoder=encoder, loss=loss, batch=batch, lr=lr, seed=seed,
-                       init_policy=init_policy, time_input=time_input, horizon=horizon, device=device, quiet=quiet)
+                       init_policy=init_policy, time_input=time_input, horizon=horizon, label_steps=window,
+                       device=device, quiet=quiet)
     summary = dagger(cfg)
     for r in summary["rounds"]:
         rate = r.get("rollout_success")

@@ -106,6 +106,10 @@ def _validate_demo(path, name: str, g: h5py.Group, mask_shape) -> dict:
         if steps.min() < 0:
             raise DatasetError(path, name, "source_step", "negative step index")
         _check_array(path, name, "perturbation", g["perturbation"], (n, 6), "f")
+    if "rollout_step" in g:  # a DAgger aggregate's relabelled states (spartn.eval.dagger)
+        steps = _check_array(path, name, "rollout_step", g["rollout_step"], (n,), "iu")
+        if n and steps.min() < 0:
+            raise DatasetError(path, name, "rollout_step", "negative step index")
     return {
         "steps": n,
         "height": H,

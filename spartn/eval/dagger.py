@@ -1,9 +1,17 @@
 """DAgger, the paper's online baseline (Table 1): an interactive alternative to Algorithm 1's offline D̃.
 
 Round 0 trains BC on the expert demos D (Alg. 1 line 19 with D̃ = ∅). Each later round rolls the current
-policy out in the benchmark, asks the expert to re-plan from every visited state (the relabel), adds those
+policy out in the benchmark, asks the expert to re-plan from the visited states (the relabel), adds those
 (state, expert action) pairs to the aggregate D_dagger, and retrains BC on D ∪ D_dagger from scratch
-(Ross et al. 2011, with β = 0: the policy alone drives after round 0). Layout of ``out/``::
+(Ross et al. 2011, with β = 0: the policy alone drives after round 0).
+
+Which states are relabelled (``DaggerConfig.label_steps``): GA-DDPG (``core/train_online.py``, ``get_flags``)
+relabels only steps ``5 < t < min(18, plan length − 8)``, i.e. t = 6–11 of its 20-step plans, each with p = 0.5,
+and its BC loss sees no other rollout state. ``label_steps=(6, 12)`` is that window (every state in it, no coin).
+``None`` relabels every visited state, up to the 40-step cap: there most states of a failing rollout lie past the
+expert's deadline, where its label is the one-step lunge to the grasp. Each relabelled sample keeps its rollout
+step in ``rollout_step`` (the remaining-time input's index, :func:`spartn.policy.data.demo_steps`). Layout of
+``out/``::
 
     round_0/checkpoint.pt            BC on D
     round_<r>/dagger.hdf5            the aggregate D_dagger after r rounds (DESIGN §3 file)
@@ -45,6 +53,9 @@ class DaggerConfig:
     lr_schedule: str = "constant"
     seed: int = 0
     max_steps: int = 40
+    #: ``(first, stop)``: relabel only the rollout steps ``first <= t < stop`` (GA-DDPG's window is (6, 12), module
+    #: docstring); None relabels every visited state.
+    label_steps: tuple[int, int] | None = None
     #: the remaining-time input of every policy this run trains (:class:`spartn.policy.TrainConfig`).
     time_input: bool = False
     horizon: int = 20
@@ -60,8 +71,20 @@ class DaggerConfig:
     threads: int | None = 1
     quiet: bool = False
 
+    def __post_init__(self) -> None:
+        if self.label_steps is not None:
+            first, stop = (int(v) for v in self.label_steps)
+            if not 0 <= first < stop:
+                raise ValueError(f"label_steps: need 0 <= first < stop, got {tuple(self.label_steps)}")
+            self.label_steps = (first, stop)
+
     def to_dict(self) -> dict:
-        return {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(self).items()}
+        d = {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(self).items()}
+        if d["label_steps"] is None:  # runs made before the window existed keep their resume identity
+            del d["label_steps"]
+        else:
+            d["label_steps"] = list(d["label_steps"])
+        return d
 
 
 def episode_plan(seed: int, round_index: int, n: int, n_objects: int) -> tuple[np.ndarray, np.ndarray]:
@@ -76,33 +99,36 @@ def episode_plan(seed: int, round_index: int, n: int, n_objects: int) -> tuple[n
 def relabelled_demo(record, name: str, object_name: str | None = None) -> Demo | None:
     """An :class:`EpisodeRecord` → a :class:`Demo` of the states the policy visited and the expert's labels.
 
-    Each visited state (image, T_world_ee) is paired with the expert's re-planned action from that state,
-    clipped to [−1, 1]. Returns None for an episode with no labelled state. Sample k is the rollout's step k
-    (the demo starts at the episode's first step), so its index in the demo is the step index that the
-    remaining-time input trains on (:func:`spartn.policy.data.demo_steps`).
+    Each relabelled state (image, T_world_ee; the rows of ``expert_actions`` that are not NaN) is paired with the
+    expert's re-planned action from that state, clipped to [−1, 1]. Returns None for an episode with no labelled
+    state. ``extras["rollout_step"]`` is each sample's step in the rollout, the index the remaining-time input
+    trains on (:func:`spartn.policy.data.demo_steps`).
     """
     if record.expert_actions is None:
         return None
     labels = np.asarray(record.expert_actions, dtype=np.float64)
     n = min(len(labels), len(record.images))
-    if n == 0:
+    steps = np.flatnonzero(np.isfinite(labels[:n]).all(axis=1))
+    if len(steps) == 0:
         return None
-    actions, _ = clip_action(labels[:n])
+    actions, _ = clip_action(labels[steps])
     return Demo(
         name=name,
-        images=np.asarray(record.images[:n], dtype=np.uint8),
-        T_world_ee=np.asarray(record.T_world_ee[:n], dtype=np.float64),
+        images=np.asarray(record.images, dtype=np.uint8)[steps],
+        T_world_ee=np.asarray(record.T_world_ee, dtype=np.float64)[steps],
         actions=actions,
         object=object_name,
         success=bool(record.success),
-        attrs={"dagger_policy_actions": np.asarray(record.actions[:n], dtype=float).tolist()},
+        extras={"rollout_step": steps.astype(np.int64)},
+        attrs={"dagger_policy_actions": np.asarray(record.actions, dtype=float)[steps].tolist()},
     )
 
 
 def collect_relabels(policy, objects, seeds, scene_config=None, start_index: int = 0, max_steps: int = 40,
-                     quiet: bool = True, expert: str = "deadline") -> tuple[list[Demo], list[bool]]:
-    """Roll ``policy`` out once per (object, seed) pair and relabel every visited state with ``expert`` (a name in
-    :data:`spartn.sim.expert.EXPERTS`).
+                     quiet: bool = True, expert: str = "deadline",
+                     label_steps: tuple[int, int] | None = None) -> tuple[list[Demo], list[bool]]:
+    """Roll ``policy`` out once per (object, seed) pair and relabel its visited states (those at steps in
+    ``label_steps``, else all) with ``expert`` (a name in :data:`spartn.sim.expert.EXPERTS`).
 
     Returns (relabelled demos named ``demo_<start_index + i>``, per-episode success of the policy).
     """
@@ -120,7 +146,8 @@ def collect_relabels(policy, objects, seeds, scene_config=None, start_index: int
                 scene.reset(obj, int(s))
                 if hasattr(policy, "reset"):
                     policy.reset()
-                record = rollout_episode(scene, policy, max_steps=max_steps, expert=make_expert(expert, relabel=True))
+                record = rollout_episode(scene, policy, max_steps=max_steps, expert=make_expert(expert, relabel=True),
+                                         label_steps=label_steps)
                 success.append(bool(record.success))
                 demo = relabelled_demo(record, f"demo_{start_index + i}", obj.name)
                 if demo is not None:
@@ -209,7 +236,8 @@ def dagger(config: DaggerConfig) -> dict:
         picks, seeds = episode_plan(cfg.seed, r, cfg.episodes_per_round, len(objects))
         demos, success = collect_relabels(policy, [objects[i] for i in picks], seeds, scene_config,
                                           start_index=len(aggregate),
-                                          max_steps=cfg.max_steps, quiet=cfg.quiet, expert=expert)
+                                          max_steps=cfg.max_steps, quiet=cfg.quiet, expert=expert,
+                                          label_steps=cfg.label_steps)
         aggregate += demos
         round_dir = out / f"round_{r}"
         round_dir.mkdir(parents=True, exist_ok=True)

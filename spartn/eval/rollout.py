@@ -31,7 +31,8 @@ class EpisodeRecord:
     """One closed-loop episode over N steps: what the policy saw and did, and (optionally) the expert's labels.
 
     ``images`` (N, H, W, 3) uint8, ``T_world_ee`` (N, 4, 4), ``actions`` (N, 7) the policy's normalised
-    actions, ``expert_actions`` (N, 7) or None, ``gripper_qpos`` (N, 2).
+    actions, ``expert_actions`` (N, 7) or None (NaN rows at steps the expert was not asked, see
+    :func:`rollout_episode`'s ``label_steps``), ``gripper_qpos`` (N, 2).
     """
 
     images: np.ndarray
@@ -117,7 +118,8 @@ def _takes_step(policy) -> bool:
     return any(p.name == "step" or p.kind is inspect.Parameter.VAR_KEYWORD for p in params)
 
 
-def rollout_episode(scene, policy, max_steps: int = 40, expert=None, record_images: bool = True) -> EpisodeRecord:
+def rollout_episode(scene, policy, max_steps: int = 40, expert=None, record_images: bool = True,
+                    label_steps: tuple[int, int] | None = None) -> EpisodeRecord:
     """Run ``policy`` from the scene's current (freshly reset) state until it grasps or ``max_steps`` pass.
 
     Args:
@@ -128,6 +130,8 @@ def rollout_episode(scene, policy, max_steps: int = 40, expert=None, record_imag
         expert: optional :class:`spartn.sim.expert.Expert`; its action at every visited state is recorded
             in ``expert_actions`` (DAgger's relabelling).
         record_images: keep the images (False saves memory in plain evaluation).
+        label_steps: ``(first, stop)``: ask the expert only at steps ``first <= t < stop`` (its other rows of
+            ``expert_actions`` are NaN); None asks it at every step.
     Returns:
         :class:`EpisodeRecord`.
     """
@@ -142,7 +146,9 @@ def rollout_episode(scene, policy, max_steps: int = 40, expert=None, record_imag
     while not done and len(actions) < max_steps:
         image, T_world_ee = scene.observe()
         if expert is not None:
-            labels.append(expert.act(scene))
+            t = len(actions)
+            asked = label_steps is None or label_steps[0] <= t < label_steps[1]
+            labels.append(expert.act(scene) if asked else np.full(7, np.nan))
         raw = policy.act(image, T_world_ee, step=len(actions)) if takes_step else policy.act(image, T_world_ee)
         action = np.asarray(raw, dtype=np.float64).reshape(7)
         if record_images:

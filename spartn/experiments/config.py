@@ -33,10 +33,12 @@ def _parse_value(text: str):
 
 #: Keys a profile may leave out (their defaults apply) and an override may still set: the devices
 #: (``cpu`` when absent), the training recipe (``ema``: 0 = off, ``lr_schedule``: constant), the corrective label
-#: rule (``label``: the paper's Eq. 6, ``label_k``: 3) and the per-stage Ray requests of ``[resources]``. The
+#: rule (``label``: the paper's Eq. 6, ``label_k``: 3), the steps DAgger relabels (``label_steps``: every step) and
+#: the per-stage Ray requests of ``[resources]``. The
 #: runner passes each on only when it is set, so runs made before the key existed keep their cache keys.
 OPTIONAL_KEYS = {
     "collect": ("close",),
+    "dagger": ("label_steps",),
     "nerf": ("device",),
     "augment": ("label", "label_k"),
     "train": ("device", "ema", "lr_schedule"),

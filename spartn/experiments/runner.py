@@ -483,7 +483,7 @@ def run_experiment(
         dagger_jobs = [j for m in methods if m.data == "dagger" for seed in seeds
                        if (j := _dagger_job_for(m, seed)) is not None]
         if dagger_jobs:
-            dg = config.get("dagger", {})
+            dg = {"rounds": 1, "episodes_per_round": 10, **config.get("dagger", {})}
             _log(quiet, f"train: DAgger for {len(dagger_jobs)} seed(s), {dg.get('rounds')} rounds × "
                         f"{dg.get('episodes_per_round')} episodes")
         for job, dev in zip(dagger_jobs, spread_devices(train_device, len(dagger_jobs), ray_address), strict=True):
@@ -495,7 +495,8 @@ def run_experiment(
     def _dagger_job_for(m: Method, seed: int) -> dict | None:
         """The DAgger job of one seed, or None when cached."""
         unit = policy_dir(m, seed)
-        dg = config.get("dagger", {"rounds": 1, "episodes_per_round": 10})
+        # (the defaults only fill what the profile leaves out: a profile that sets both keys keys as before)
+        dg = {"rounds": 1, "episodes_per_round": 10, **config.get("dagger", {})}
         key = {"dagger": dg, "train": _keyed(tr, train_device), "collect": col_key, "seed": seed}
         if cache.done("train", unit, key) is not None:
             return None
@@ -519,6 +520,7 @@ def run_experiment(
             "init_policy": init,
             "quiet": True,
             **_recipe(tr),
+            **({"label_steps": list(dg["label_steps"])} if dg.get("label_steps") is not None else {}),
         }
 
     timed("train", train_stage)

@@ -56,9 +56,11 @@ class SampleSet:
 
 def demo_steps(demo: Demo) -> np.ndarray:
     """(N,) int64 step index within the episode of each sample of ``demo``: ``source_step`` for augmented
-    samples (DESIGN §3), else the sample's own index (demonstrations and DAgger rollouts start at step 0)."""
-    if "source_step" in demo.extras:
-        return np.asarray(demo.extras["source_step"], dtype=np.int64).reshape(len(demo))
+    samples (DESIGN §3), ``rollout_step`` for DAgger's relabelled states (:mod:`spartn.eval.dagger`), else the
+    sample's own index (demonstrations start at step 0)."""
+    for key in ("source_step", "rollout_step"):
+        if key in demo.extras:
+            return np.asarray(demo.extras[key], dtype=np.int64).reshape(len(demo))
     return np.arange(len(demo), dtype=np.int64)
 
 

@@ -66,6 +66,25 @@ def test_dagger_tiny_run(tmp_path, sim_demos):
     assert meta.attrs["expert"] == "deadline"  # sim_demos' collector
 
 
+def test_a_windowed_dagger_relabels_only_its_steps_and_trains_on_their_step_index(tmp_path, sim_demos):
+    """``label_steps=(2, 4)``: every aggregated sample is a rollout state at step 2 or 3, stored with that step
+    (``rollout_step``), and the file validates."""
+    from spartn.policy.data import demo_steps
+
+    cfg = DaggerConfig(data=sim_demos, out=tmp_path / "dagger", objects="train", rounds=1, episodes_per_round=2,
+                       steps=2, batch=8, seed=0, max_steps=6, label_steps=(2, 4), quiet=True)
+    summary = dagger(cfg)
+    agg = tmp_path / "dagger" / "round_1" / "dagger.hdf5"
+    assert validate(agg)["demos"] >= 1
+    demos, _ = load_demos(agg)
+    steps = np.concatenate([demo_steps(d) for d in demos])
+    assert set(steps.tolist()) <= {2, 3} and summary["rounds"][1]["dagger_samples"] == len(steps) > 0
+    assert json.loads((tmp_path / "dagger" / "progress.json").read_text())["identity"]["label_steps"] == [2, 4]
+    assert "label_steps" not in DaggerConfig(data="x").to_dict()  # runs without a window keep their identity
+    with pytest.raises(ValueError, match="label_steps"):
+        DaggerConfig(data="x", label_steps=(4, 4))
+
+
 def test_dagger_relabels_with_the_expert_that_collected_the_demos(tmp_path, sim_demos, monkeypatch):
     """The relabelling expert is the demos' own (their ``expert`` attribute) unless the config names one."""
     import shutil
@@ -81,7 +100,7 @@ def test_dagger_relabels_with_the_expert_that_collected_the_demos(tmp_path, sim_
     seen = []
 
     def fake_relabels(policy, objects, seeds, scene_config=None, start_index=0, max_steps=40, quiet=True,
-                      expert="deadline"):
+                      expert="deadline", label_steps=None):
         seen.append(expert)
         return [], []
 

@@ -302,6 +302,31 @@ def test_the_close_mode_reaches_collect_and_eval_and_keys_only_runs_that_set_it(
     assert {c[0] for c in calls} >= {"collect", "train", "eval"}
 
 
+def test_the_dagger_labelling_window_reaches_the_dagger_job_and_reruns_only_dagger(tmp_path, monkeypatch):
+    """``--set dagger.label_steps=[6,12]`` is passed to DaggerConfig and retrains DAgger only; a
+    run that never sets it passes none (its DAgger key and config stay as before)."""
+    import spartn.experiments.runner as runner_mod
+    from spartn.eval.dagger import DaggerConfig
+
+    calls: list = []
+    _fake_stages(monkeypatch, calls)
+    fake, windows = runner_mod._dagger_job, []
+
+    def dagger_job(job):
+        windows.append(DaggerConfig(**{k: v for k, v in job.items() if not k.startswith("_")}).label_steps)
+        return fake(job)
+
+    monkeypatch.setattr(runner_mod, "_dagger_job", dagger_job)
+    base = ["collect.dart_episodes=1", "methods.run=['bc','dagger']", "experiment.workers=1"]
+    run_experiment("quick", tmp_path / "run", overrides=base, quiet=True)
+    assert windows == [None]
+    calls.clear()
+    run_experiment("quick", tmp_path / "run", overrides=base + ["dagger.label_steps=[6, 12]"], quiet=True)
+    assert windows == [None, (6, 12)]
+    # (its evaluations follow the checkpoint's bytes, which this fake writes the same)
+    assert {c for c in calls if c[0] not in ("report", "eval")} == {("train", "dagger")}
+
+
 def test_the_simulator_fingerprint_follows_its_sources(tmp_path, monkeypatch):
     from pathlib import Path
 

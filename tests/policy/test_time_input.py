@@ -91,6 +91,32 @@ def test_dagger_relabels_keep_the_rollout_step_index():
     record = SimpleNamespace(images=np.zeros((n, 8, 8, 3), np.uint8), T_world_ee=np.tile(np.eye(4), (n, 1, 1)),
                              actions=np.zeros((n, 7)), expert_actions=np.zeros((n, 7)), success=False)
     np.testing.assert_array_equal(demo_steps(relabelled_demo(record, "demo_0")), np.arange(n))
+    # A windowed relabel (NaN rows where the expert was not asked) keeps each sample's own step, not 0, 1, ...
+    record.expert_actions[[0, 1, 5]] = np.nan
+    np.testing.assert_array_equal(demo_steps(relabelled_demo(record, "demo_0")), [2, 3, 4])
+
+
+def test_a_labelling_window_asks_the_expert_only_at_its_steps():
+    asked = []
+
+    class CountingExpert:
+        def reset(self):
+            pass
+
+        def act(self, scene):
+            asked.append(True)
+            return np.full(7, 0.5)
+
+    class StepPolicy:
+        def act(self, image, T_world_ee, step=None):
+            return np.zeros(7)
+
+    rec = rollout_episode(_FakeScene(), StepPolicy(), max_steps=8, expert=CountingExpert(), label_steps=(2, 5))
+    assert len(asked) == 3 and rec.expert_actions.shape == (8, 7)
+    np.testing.assert_array_equal(np.flatnonzero(np.isfinite(rec.expert_actions).all(axis=1)), [2, 3, 4])
+    asked.clear()
+    rec = rollout_episode(_FakeScene(), StepPolicy(), max_steps=4, expert=CountingExpert())
+    assert len(asked) == 4 and np.isfinite(rec.expert_actions).all()
 
 
 class _FakeScene:
