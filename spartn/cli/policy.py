@@ -101,9 +101,9 @@ def dagger_cmd(
     time_input: Annotated[bool, typer.Option("--time-input/--no-time-input",
                                              help="Policies get the remaining time max(H - t, 1)/H.")] = False,
     horizon: Annotated[int, typer.Option(min=1, help="H of the time input.")] = 20,
-    label_steps: Annotated[str | None, typer.Option(
-        help="FIRST,STOP: relabel only rollout steps FIRST <= t < STOP (GA-DDPG's window: 6,12); "
-             "default every visited step.")] = None,
+    label_steps: Annotated[str, typer.Option(
+        help="FIRST,STOP: relabel only rollout steps FIRST <= t < STOP (default: GA-DDPG's window); "
+             "'all': every visited step.")] = "6,12",
     device: Annotated[str | None, typer.Option(help="torch device of the retraining (default cpu).")] = None,
     quiet: Annotated[bool, typer.Option(help="No progress bars.")] = False,
 ):
@@ -119,7 +119,7 @@ def dagger_cmd(
     if init_policy is not None and not init_policy.exists():
         raise SpartnInputError(f"{init_policy}: no such file")
     window = None
-    if label_steps is not None:
+    if label_steps.strip().lower() != "all":
         try:
             first, stop = (int(v) for v in label_steps.split(","))
         except ValueError:

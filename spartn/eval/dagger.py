@@ -7,9 +7,9 @@ policy out in the benchmark, asks the expert to re-plan from the visited states 
 
 Which states are relabelled (``DaggerConfig.label_steps``): GA-DDPG (``core/train_online.py``, ``get_flags``)
 relabels only steps ``5 < t < min(18, plan length − 8)``, i.e. t = 6–11 of its 20-step plans, each with p = 0.5,
-and its BC loss sees no other rollout state. ``label_steps=(6, 12)`` is that window (every state in it, no coin).
-``None`` relabels every visited state, up to the 40-step cap: there most states of a failing rollout lie past the
-expert's deadline, where its label is the one-step lunge to the grasp. Each relabelled sample keeps its rollout
+and its BC loss sees no other rollout state. The default, ``label_steps=(6, 12)``, is that window (every state in
+it, no coin). ``None`` relabels every visited state up to the 40-step cap, the rule before 2026-12-18: most states of
+a failing rollout then lie past the expert's deadline, where its label is the one-step lunge to the grasp. Each relabelled sample keeps its rollout
 step in ``rollout_step`` (the remaining-time input's index, :func:`spartn.policy.data.demo_steps`). Layout of
 ``out/``::
 
@@ -53,9 +53,9 @@ class DaggerConfig:
     lr_schedule: str = "constant"
     seed: int = 0
     max_steps: int = 40
-    #: ``(first, stop)``: relabel only the rollout steps ``first <= t < stop`` (GA-DDPG's window is (6, 12), module
-    #: docstring); None relabels every visited state.
-    label_steps: tuple[int, int] | None = None
+    #: ``(first, stop)``: relabel only the rollout steps ``first <= t < stop``; the default is GA-DDPG's window (module
+    #: docstring); None relabels every visited state (the rule before 2026-12-18).
+    label_steps: tuple[int, int] | None = (6, 12)
     #: the remaining-time input of every policy this run trains (:class:`spartn.policy.TrainConfig`).
     time_input: bool = False
     horizon: int = 20

@@ -520,7 +520,8 @@ def run_experiment(
             "init_policy": init,
             "quiet": True,
             **_recipe(tr),
-            **({"label_steps": list(dg["label_steps"])} if dg.get("label_steps") is not None else {}),
+            # explicit: a profile without it relabels every step, as runs before the window did (their keys)
+            "label_steps": list(dg["label_steps"]) if dg.get("label_steps") is not None else None,
         }
 
     timed("train", train_stage)

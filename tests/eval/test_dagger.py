@@ -47,7 +47,7 @@ def sim_demos(tmp_path_factory):
 
 def test_dagger_tiny_run(tmp_path, sim_demos):
     cfg = DaggerConfig(data=sim_demos, out=tmp_path / "dagger", objects="train", rounds=1, episodes_per_round=2,
-                       steps=4, batch=8, seed=0, max_steps=6, quiet=True)
+                       steps=4, batch=8, seed=0, max_steps=6, label_steps=None, quiet=True)
     summary = dagger(cfg)
     assert [r["round"] for r in summary["rounds"]] == [0, 1]
     agg = tmp_path / "dagger" / "round_1" / "dagger.hdf5"
@@ -80,7 +80,8 @@ def test_a_windowed_dagger_relabels_only_its_steps_and_trains_on_their_step_inde
     steps = np.concatenate([demo_steps(d) for d in demos])
     assert set(steps.tolist()) <= {2, 3} and summary["rounds"][1]["dagger_samples"] == len(steps) > 0
     assert json.loads((tmp_path / "dagger" / "progress.json").read_text())["identity"]["label_steps"] == [2, 4]
-    assert "label_steps" not in DaggerConfig(data="x").to_dict()  # runs without a window keep their identity
+    assert DaggerConfig(data="x").label_steps == (6, 12)  # GA-DDPG's window, the default
+    assert "label_steps" not in DaggerConfig(data="x", label_steps=None).to_dict()  # the old rule keeps its identity
     with pytest.raises(ValueError, match="label_steps"):
         DaggerConfig(data="x", label_steps=(4, 4))
 
@@ -124,7 +125,7 @@ def test_a_killed_dagger_resumes_after_its_last_finished_round(tmp_path, sim_dem
 
     def cfg(out):
         return DaggerConfig(data=sim_demos, out=tmp_path / out, objects="train", rounds=2, episodes_per_round=1,
-                            steps=3, batch=8, seed=0, max_steps=5, quiet=True)
+                            steps=3, batch=8, seed=0, max_steps=5, label_steps=None, quiet=True)
 
     whole = dagger(cfg("whole"))
     relabels, calls, fail_at = dagger_mod.collect_relabels, [], [2]
@@ -153,3 +154,16 @@ def test_a_killed_dagger_resumes_after_its_last_finished_round(tmp_path, sim_dem
     assert [len(d) for d in da] == [len(d) for d in db]
     assert all(np.array_equal(x.actions, y.actions) and np.array_equal(x.images, y.images)
                for x, y in zip(da, db, strict=True))
+
+
+@pytest.mark.parametrize("bad", ["6", "6,x", "7,7", "-1,4"])
+def test_the_cli_refuses_a_bad_labelling_window_in_one_line(tmp_path, bad):
+    from typer.testing import CliRunner
+
+    from spartn.cli import SpartnInputError, app
+
+    data = tmp_path / "demos.hdf5"
+    data.write_bytes(b"")
+    r = CliRunner().invoke(app, ["dagger", "--data", str(data), "--out", str(tmp_path / "d"), "--label-steps", bad])
+    assert isinstance(r.exception, SpartnInputError) and "--label-steps" in str(r.exception)
+    assert not (tmp_path / "d").exists()

@@ -46,6 +46,9 @@ def test_paper_lite_follows_the_protocol():
     imgaug = load_profile("paper-lite-imgaug")
     assert {"bc-imgaug", "spartn-imgaug"} <= set(imgaug["methods"]["run"])
     assert imgaug["collect"] == config["collect"] and imgaug["augment"] == config["augment"]
+    # GA-DDPG's protocol (docs/sim.md): the environment closes, DAgger relabels steps 6-11 only
+    for profile in (config, imgaug, load_profile("paper")):
+        assert profile["collect"]["close"] == "env" and profile["dagger"]["label_steps"] == [6, 12]
 
 
 def test_overrides_are_parsed_and_checked():
