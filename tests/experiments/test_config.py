@@ -49,6 +49,7 @@ def test_paper_lite_follows_the_protocol():
     # GA-DDPG's protocol (docs/sim.md): the environment closes, DAgger relabels steps 6-11 only
     for profile in (config, imgaug, load_profile("paper")):
         assert profile["collect"]["close"] == "env" and profile["dagger"]["label_steps"] == [6, 12]
+    assert load_profile("quick")["collect"]["close"] == "env"
 
 
 def test_overrides_are_parsed_and_checked():

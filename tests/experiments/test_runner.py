@@ -271,9 +271,9 @@ def test_other_simulator_code_recollects_and_only_changed_demos_rerun_the_rest(t
 
 
 def test_the_close_mode_reaches_collect_and_eval_and_keys_only_runs_that_set_it(tmp_path, monkeypatch):
-    """``--set collect.close=env`` collects both demo files and evaluates every policy under the env close, and
-    setting it on a finished run reruns every stage (the keys of runs that never set it are pinned by the test
-    below)."""
+    """``collect.close=env`` (the quick profile's own) collects both demo files and evaluates every policy under
+    the env close, and changing it on a finished run reruns every stage (the keys of runs that never set it are
+    pinned by the test below)."""
     import spartn.eval.rollout
     import spartn.sim.collect
 
@@ -293,11 +293,11 @@ def test_the_close_mode_reaches_collect_and_eval_and_keys_only_runs_that_set_it(
     monkeypatch.setattr(spartn.sim.collect, "collect", collect)
     monkeypatch.setattr(spartn.eval.rollout, "evaluate", evaluate)
     base = ["collect.dart_episodes=1", "methods.run=['bc']", "experiment.workers=1"]
-    run_experiment("quick", tmp_path / "run", overrides=base, quiet=True)
+    run_experiment("quick", tmp_path / "run", overrides=base + ["collect.close=policy"], quiet=True)
     assert set(seen["collect"]) == {"policy"} and set(seen["eval"]) == {"policy"}
     calls.clear()
     seen = {"collect": [], "eval": []}
-    run_experiment("quick", tmp_path / "run", overrides=base + ["collect.close=env"], quiet=True)
+    run_experiment("quick", tmp_path / "run", overrides=base, quiet=True)  # the profile's own: env, since e92c2e9
     assert seen["collect"] == ["env", "env"] and seen["eval"] and set(seen["eval"]) == {"env"}
     assert {c[0] for c in calls} >= {"collect", "train", "eval"}
 
