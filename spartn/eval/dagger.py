@@ -9,9 +9,9 @@ Which states are relabelled (``DaggerConfig.label_steps``): GA-DDPG (``core/trai
 relabels only steps ``5 < t < min(18, plan length − 8)``, i.e. t = 6–11 of its 20-step plans, each with p = 0.5,
 and its BC loss sees no other rollout state. The default, ``label_steps=(6, 12)``, is that window (every state in
 it, no coin). ``None`` relabels every visited state up to the 40-step cap, the rule before 2026-12-18: most states of
-a failing rollout then lie past the expert's deadline, where its label is the one-step lunge to the grasp. Each relabelled sample keeps its rollout
-step in ``rollout_step`` (the remaining-time input's index, :func:`spartn.policy.data.demo_steps`). Layout of
-``out/``::
+a failing rollout then lie past the expert's deadline, where its label is the one-step lunge to the grasp. Each
+relabelled sample keeps its rollout step in ``rollout_step`` (the remaining-time input's index,
+:func:`spartn.policy.data.demo_steps`). Layout of ``out/``::
 
     round_0/checkpoint.pt            BC on D
     round_<r>/dagger.hdf5            the aggregate D_dagger after r rounds (DESIGN §3 file)
