@@ -124,13 +124,14 @@ def dagger_cmd(
             first, stop = (int(v) for v in label_steps.split(","))
         except ValueError:
             raise SpartnInputError(f"--label-steps {label_steps!r}: expected FIRST,STOP (two integers)") from None
-        if not 0 <= first < stop:
-            raise SpartnInputError(f"--label-steps {label_steps!r}: need 0 <= FIRST < STOP")
         window = (first, stop)
-    cfg = DaggerConfig(data=data, out=out, objects=objects, rounds=rounds, episodes_per_round=episodes_per_round,
-                       steps=steps, encoder=encoder, loss=loss, batch=batch, lr=lr, seed=seed,
-                       init_policy=init_policy, time_input=time_input, horizon=horizon, label_steps=window,
-                       device=device, quiet=quiet)
+    try:  # DaggerConfig checks the window's range (0 <= FIRST < STOP)
+        cfg = DaggerConfig(data=data, out=out, objects=objects, rounds=rounds, episodes_per_round=episodes_per_round,
+                           steps=steps, encoder=encoder, loss=loss, batch=batch, lr=lr, seed=seed,
+                           init_policy=init_policy, time_input=time_input, horizon=horizon, label_steps=window,
+                           device=device, quiet=quiet)
+    except ValueError as err:
+        raise SpartnInputError(f"--label-steps {label_steps!r}: {err}") from None
     summary = dagger(cfg)
     for r in summary["rounds"]:
         rate = r.get("rollout_success")

@@ -145,11 +145,11 @@ def rollout_episode(scene, policy, max_steps: int = 40, expert=None, record_imag
     takes_step = _takes_step(policy)
     while not done and len(actions) < max_steps:
         image, T_world_ee = scene.observe()
+        t = len(actions)
         if expert is not None:
-            t = len(actions)
             asked = label_steps is None or label_steps[0] <= t < label_steps[1]
             labels.append(expert.act(scene) if asked else np.full(7, np.nan))
-        raw = policy.act(image, T_world_ee, step=len(actions)) if takes_step else policy.act(image, T_world_ee)
+        raw = policy.act(image, T_world_ee, step=t) if takes_step else policy.act(image, T_world_ee)
         action = np.asarray(raw, dtype=np.float64).reshape(7)
         if record_images:
             images.append(image)

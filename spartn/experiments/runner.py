@@ -284,6 +284,9 @@ def run_experiment(
     # option existed, or with it off, keep their caches.
     if not tr.get("time_input"):
         tr = {k: v for k, v in tr.items() if k not in ("time_input", "horizon")}
+    # DAgger's section; the defaults only fill what the profile leaves out (a profile that sets both keys keys as
+    # before).
+    dg = {"rounds": 1, "episodes_per_round": 10, **config.get("dagger", {})}
     workers = workers or int(exp.get("workers", 1))
     methods = [parse_method(m) for m in config["methods"]["run"]]
     seeds = list(exp["seeds"])
@@ -483,7 +486,6 @@ def run_experiment(
         dagger_jobs = [j for m in methods if m.data == "dagger" for seed in seeds
                        if (j := _dagger_job_for(m, seed)) is not None]
         if dagger_jobs:
-            dg = {"rounds": 1, "episodes_per_round": 10, **config.get("dagger", {})}
             _log(quiet, f"train: DAgger for {len(dagger_jobs)} seed(s), {dg.get('rounds')} rounds × "
                         f"{dg.get('episodes_per_round')} episodes")
         for job, dev in zip(dagger_jobs, spread_devices(train_device, len(dagger_jobs), ray_address), strict=True):
@@ -495,8 +497,6 @@ def run_experiment(
     def _dagger_job_for(m: Method, seed: int) -> dict | None:
         """The DAgger job of one seed, or None when cached."""
         unit = policy_dir(m, seed)
-        # (the defaults only fill what the profile leaves out: a profile that sets both keys keys as before)
-        dg = {"rounds": 1, "episodes_per_round": 10, **config.get("dagger", {})}
         key = {"dagger": dg, "train": _keyed(tr, train_device), "collect": col_key, "seed": seed}
         if cache.done("train", unit, key) is not None:
             return None
