@@ -21,7 +21,7 @@ FORBIDDEN = ("pybullet", "spartn.sim", "spartn.envs", "spartn.cli", "spartn.benc
 ABOVE = ("spartn.sim", "spartn.envs", "spartn.eval", "spartn.bench", "spartn.experiments", "spartn.cli")
 #: The one sanctioned exception: the oracle synthesizer (DESIGN §4, "synthesizers (nerf | homography | oracle)")
 #: renders with the simulator, imported inside its ``fit`` only when a benchmark demo asks for it.
-ALLOWED = {("spartn.augment.synthesizers", "spartn.sim.scene"),
+ALLOWED = {("spartn.augment.synthesizers", "spartn.sim.benchmarks"),  # the demo's own simulator (issue 25)
            # and its twin for labels: the `expert` label rule re-plans with the simulator's expert (issue 17)
            ("spartn.augment.synthesizers", "spartn.sim.labels")}
 
@@ -119,7 +119,7 @@ def test_import_graph_has_no_cycle():
 def test_graph_parser_sees_lazy_imports_and_cycles():
     """The checks above can fail: the parser finds a function-level import and a two-module circle."""
     graph = import_graph()
-    assert "spartn.sim.scene" in graph["spartn.augment.synthesizers"]  # imported inside OracleSynthesizer.fit
+    assert "spartn.sim.benchmarks" in graph["spartn.augment.synthesizers"]  # imported inside OracleSynthesizer.fit
     assert "spartn.experiments.cache" in graph["spartn.experiments.report"]  # imported inside a function
     assert find_cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
     assert find_cycles({"a": {"b"}, "b": set()}) == []

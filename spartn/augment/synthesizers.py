@@ -231,13 +231,13 @@ class OracleSynthesizer:
     rotation_only: bool = False
 
     def fit(self, demo: Demo, camera: CameraInfo, gripper_mask: np.ndarray):
-        from spartn.sim.scene import GraspScene
+        from spartn.sim.benchmarks import scene_from_attrs
 
         if "scene" not in demo.attrs:
             from spartn.data import DatasetError
 
             raise DatasetError("<dataset>", demo.name, "attrs/scene", "missing: the oracle needs simulator demos")
-        return GraspScene.from_scene_attrs(demo.attrs["scene"])  # the demo's own scene config and image size
+        return scene_from_attrs(demo.attrs["scene"])  # the demo's own simulator, scene config and image size
 
     def render(self, state, T_world_cam: np.ndarray) -> np.ndarray:
         rgb, _ = state.render_wrist(np.asarray(T_world_cam).reshape(-1, 4, 4))

@@ -7,16 +7,27 @@ from typing import Annotated
 
 import typer
 
-from spartn.cli.common import SpartnInputError, app
+from spartn.cli.common import SpartnInputError, app, parse_range
 
 
-def _objects_or_fail(spec: str):
+def _objects_or_fail(spec: str, close: str = "policy"):
+    """The objects of ``--objects``, refused in one line when they name nothing, mix a robosuite task with
+    others, or ask robosuite for ``--close env``."""
+    from spartn.sim.benchmarks import robosuite_task
     from spartn.sim.objects import ObjectSetError, resolve_objects
 
     try:
-        return resolve_objects(spec)
+        objs = resolve_objects(spec)
+        task = robosuite_task(objs)
     except ObjectSetError as err:
         raise SpartnInputError(str(err)) from None
+    if task is not None and close != "policy":
+        raise SpartnInputError(f"--close {close}: robosuite's gripper is the policy's (--objects {spec})")
+    return objs
+
+
+OBJECTS_HELP = ("train | heldout-id | heldout-ood | object names | URDF/OBJ paths or globs (comma-separated) | "
+                "robosuite:Lift | robosuite:PickPlaceCan (the [robosuite] extra).")
 
 
 CLOSE_HELP = ("Who closes the gripper: policy (the action's g > 0) | env (GA-DDPG's protocol: the policy only moves, "
@@ -32,20 +43,23 @@ def _close_or_fail(close: str) -> None:
 
 @app.command()
 def collect(
-    objects: Annotated[str, typer.Option(
-        help="train | heldout-id | heldout-ood | object names | URDF/OBJ paths or globs (comma-separated).")] = "train",
+    objects: Annotated[str, typer.Option(help=OBJECTS_HELP)] = "train",
     episodes: Annotated[int, typer.Option(min=1, help="Number of demos (failed ones are kept, flagged).")] = 10,
     seed: Annotated[int, typer.Option(help="Collection seed: demo i depends only on (seed, i).")] = 0,
     out: Annotated[Path, typer.Option(help="Output DESIGN §3 HDF5 file.")] = Path("demos.hdf5"),
     dart: Annotated[bool, typer.Option(
-        "--dart/--no-dart", help="DART noise at steps 5-13 (labels stay the expert's).")] = False,
+        "--dart/--no-dart", help="DART noise at --dart-steps (labels stay the expert's).")] = False,
+    dart_steps: Annotated[str, typer.Option(
+        help="DART's step window FIRST-LAST, inclusive (GA-DDPG's 5-13; a robosuite Lift demo closes near step 7).")
+    ] = "5-13",
     workers: Annotated[int, typer.Option(min=1, help="Worker processes (output does not depend on it).")] = 1,
     depth: Annotated[bool, typer.Option("--depth/--no-depth", help="Also store depth images.")] = False,
     image_size: Annotated[int, typer.Option(min=16, max=512, help="Square image side in pixels.")] = 96,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
     expert: Annotated[str, typer.Option(
         help="deadline (GA-DDPG's 20-step planner) | deadline-sticky (the same, its grasp kept while on the plan)"
-             " | capped (the earlier per-step-capped expert).")] = "deadline",
+             " | capped (the earlier per-step-capped expert); a robosuite task has its own scripted expert.")
+    ] = "deadline",
     keep_shards: Annotated[bool, typer.Option(
         "--keep-shards", help="Keep OUT.parts/ (one shard per episode) after the merge; by default it is removed. "
                               "A killed run resumes from them either way.")] = False,
@@ -53,16 +67,25 @@ def collect(
 ):
     """Collect scripted-expert grasping demonstrations in the bundled PyBullet benchmark (resumes per episode)."""
     from spartn.data import validate as validate_file
+    from spartn.sim.benchmarks import ROBOSUITE_EXPERT, robosuite_task
     from spartn.sim.collect import collect as run_collect
     from spartn.sim.expert import EXPERTS
 
-    if expert not in EXPERTS:
-        raise SpartnInputError(f"--expert {expert!r}: choose one of {', '.join(EXPERTS)}")
     _close_or_fail(close)
-    objs = _objects_or_fail(objects)
+    objs = _objects_or_fail(objects, close)
+    robosuite = robosuite_task(objs) is not None
+    if robosuite and expert not in ("deadline", ROBOSUITE_EXPERT):
+        raise SpartnInputError(f"--expert {expert!r}: a robosuite task has one expert, {ROBOSUITE_EXPERT}")
+    if not robosuite and expert not in EXPERTS:
+        raise SpartnInputError(f"--expert {expert!r}: choose one of {', '.join(EXPERTS)}")
+    if robosuite and depth:
+        raise SpartnInputError("--depth: robosuite collections store RGB only")
+    window = parse_range(dart_steps)
+    if window is None or len(window) < 1 or window != list(range(window[0], window[-1] + 1)):
+        raise SpartnInputError(f"--dart-steps {dart_steps!r}: expected one window FIRST-LAST, e.g. 5-13")
     path = run_collect(objs, episodes, seed, out, dart=dart, workers=workers,
                        image_size=image_size, depth=depth, quiet=quiet, expert=expert,
-                       keep_shards=keep_shards, close=close)
+                       keep_shards=keep_shards, close=close, dart_steps=(window[0], window[-1]))
     s = validate_file(path)
     rate = "unknown" if s["success_rate"] is None else f"{100 * s['success_rate']:.1f}%"
     typer.echo(f"wrote {path}: {s['demos']} demos, {s['steps']} steps, expert success {rate}")
@@ -71,8 +94,7 @@ def collect(
 @app.command("eval")
 def eval_cmd(
     policy: Annotated[str, typer.Option(help="expert | random | a policy checkpoint path.")] = "expert",
-    objects: Annotated[str, typer.Option(
-        help="train | heldout-id | heldout-ood | names | paths/globs.")] = "heldout-ood",
+    objects: Annotated[str, typer.Option(help=OBJECTS_HELP)] = "heldout-ood",
     trials: Annotated[int, typer.Option(min=1, help="Trials per object.")] = 10,
     seed: Annotated[int, typer.Option(help="Evaluation seed (scene seeds derive from seed, object, trial).")] = 0,
     out: Annotated[Path, typer.Option(help="Output folder (results.json, videos/).")] = Path("eval"),
@@ -89,7 +111,7 @@ def eval_cmd(
     if policy not in ("expert", "random") and not Path(policy).exists():
         raise SpartnInputError(f"--policy {policy!r}: not expert, random, nor an existing checkpoint")
     _close_or_fail(close)
-    objs = _objects_or_fail(objects)
+    objs = _objects_or_fail(objects, close)
     results = evaluate(policy, objs, trials, seed, out, videos=videos, workers=workers, quiet=quiet, close=close)
     results["objects"] = objects
     Console().print(results_table(results, title=f"{policy} on {objects} ({trials} trials/object, seed {seed})"))

@@ -89,7 +89,7 @@ class RobosuiteConfig:
         return cfg
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        return {**asdict(self), "benchmark": "robosuite"}  # the key spartn.sim.benchmarks dispatches on
 
 
 # ---------------------------------------------------------------------------------------------- pure functions
@@ -155,6 +155,17 @@ def default_egl() -> None:
         os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
 
+def preload_triton() -> None:
+    """Load triton's bundled LLVM before MuJoCo's renderer loads the GL driver's. Mesa's software driver links its
+    own LLVM, and a process that rendered a robosuite view first segfaulted when torch later imported triton (in
+    ``torch.use_deterministic_algorithms``, i.e. in every BC training that followed a collection in the same
+    process). In this order both work. Without triton (it ships with CUDA builds of torch) there is nothing to do."""
+    try:
+        import triton._C.libtriton  # noqa: F401
+    except ImportError:
+        pass
+
+
 # ---------------------------------------------------------------------------------------------- the scene
 class RobosuiteScene:
     """One robosuite task (``Lift`` or ``PickPlaceCan``, Panda) with :class:`~spartn.sim.scene.GraspScene`'s
@@ -173,6 +184,7 @@ class RobosuiteScene:
         if self.config.max_steps is None:
             self.config.max_steps = MAX_STEPS[self.config.task]
         default_egl()
+        preload_triton()
         import robosuite
         from robosuite.controllers import load_composite_controller_config
 
@@ -426,6 +438,15 @@ class RobosuiteScene:
                                   segmentation=segmentation)
         return np.ascontiguousarray(out[::-1])
 
+    def _render_depth(self) -> tuple[np.ndarray, np.ndarray]:
+        """(rgb uint8 (H, W, 3), depth float32 (H, W) metres along the optical axis), top row first."""
+        from robosuite.utils.camera_utils import get_real_depth_map
+
+        rgb, z = self.env.sim.render(width=self.config.width, height=self.config.height, camera_name=CAMERA,
+                                     depth=True)
+        depth = get_real_depth_map(self.env.sim, z)  # MuJoCo's [0, 1] z-buffer → metres
+        return np.ascontiguousarray(rgb[::-1]), np.ascontiguousarray(depth[::-1], dtype=np.float32)
+
     def segmentation(self) -> np.ndarray:
         """(H, W) int: the MuJoCo geom id under each wrist pixel, −1 where no geom is."""
         import mujoco
@@ -435,7 +456,10 @@ class RobosuiteScene:
 
     def gripper_mask(self) -> np.ndarray:
         """M (H, W) bool: the robot's pixels in the wrist view with the fingers open (at reset), dilated by one
-        pixel. Fixed for all frames, as the paper assumes (§3.3)."""
+        pixel. Fixed for all frames, as the paper assumes (§3.3). A scene not reset yet is reset (seed 0) first:
+        the fingers robosuite builds the Panda with are not yet open as wide as at an episode's start."""
+        if self.seed is None:
+            self.reset(0)
         if self._mask is None:
             from scipy.ndimage import binary_dilation
 
@@ -443,9 +467,10 @@ class RobosuiteScene:
             self._mask = binary_dilation(robot, iterations=1)
         return self._mask.copy()
 
-    def render_wrist(self, T_world_cam: np.ndarray) -> np.ndarray:
+    def render_wrist(self, T_world_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The oracle view: the scene as it is now with the robot hidden, from the OpenCV camera pose(s)
-        ``T_world_cam`` (4, 4) or (B, 4, 4). Returns uint8 (…, H, W, 3).
+        ``T_world_cam`` (4, 4) or (B, 4, 4). Returns rgb uint8 (…, H, W, 3) and depth float32 (…, H, W), metres
+        along the optical axis, as :meth:`GraspScene.render_wrist <spartn.sim.scene.GraspScene.render_wrist>`.
 
         The wrist camera's computed pose (``data.cam_xpos``/``cam_xmat``, which only rendering reads) is set to
         each pose in turn and restored after; no physics state is touched.
@@ -456,16 +481,19 @@ class RobosuiteScene:
         saved_pos, saved_mat = data.cam_xpos[self._cam].copy(), data.cam_xmat[self._cam].copy()
         model.geom_group[self._robot_geoms] = HIDDEN_GROUP
         try:
-            out = []
+            rgbs, depths = [], []
             for T_cv in T.reshape(-1, 4, 4):
                 T_mj = T_cv @ MJ_TO_CV  # MJ_TO_CV is its own inverse
                 data.cam_xpos[self._cam] = T_mj[:3, 3]
                 data.cam_xmat[self._cam] = T_mj[:3, :3].ravel()
-                out.append(self._render())
+                rgb, depth = self._render_depth()
+                rgbs.append(rgb)
+                depths.append(depth)
         finally:
             model.geom_group[self._robot_geoms] = self._robot_groups
             data.cam_xpos[self._cam], data.cam_xmat[self._cam] = saved_pos, saved_mat
-        return np.stack(out).reshape(*T.shape[:-2], self.config.height, self.config.width, 3)
+        H, W = self.config.height, self.config.width
+        return (np.stack(rgbs).reshape(*T.shape[:-2], H, W, 3), np.stack(depths).reshape(*T.shape[:-2], H, W))
 
     # ------------------------------------------------------------------ records
     def env_args(self) -> dict:
@@ -484,6 +512,38 @@ class RobosuiteScene:
         pe, qe = pos_quat_from_pose(self.T_world_ee0)
         return {"task": self.config.task, "seed": self.seed, "object_pos": p.tolist(), "object_quat": q.tolist(),
                 "ee_pos": pe.tolist(), "ee_quat": qe.tolist(), "config": self.config.to_dict()}
+
+    @classmethod
+    def from_scene_attrs(cls, attrs: dict | str, config: RobosuiteConfig | None = None) -> RobosuiteScene:
+        """Rebuild a demo's static scene from its ``scene_attrs`` (the oracle synthesizer's and the ``expert``
+        label rule's): the episode's reset from its seed, checked against the object and hand poses the demo
+        recorded (robosuite's placement and our start pose are functions of the seed). ``config`` overrides the
+        stored one (another image size)."""
+        if isinstance(attrs, str):
+            import json
+
+            attrs = json.loads(attrs)
+        scene = cls(config or RobosuiteConfig.from_dict(attrs.get("config")))
+        scene.reset(int(attrs["seed"]))
+        from spartn.geometry import pose_from_pos_quat
+
+        for name, now, pos, quat in (("object", scene._T_world_obj0, "object_pos", "object_quat"),
+                                     ("hand", scene.T_world_ee0, "ee_pos", "ee_quat")):
+            err = pose_error(now, pose_from_pos_quat(np.asarray(attrs[pos]), np.asarray(attrs[quat])))
+            if err[0] > 1e-4 or err[1] > 1e-3:
+                scene.close()
+                raise RuntimeError(f"robosuite {scene.config.task} seed {attrs['seed']}: the {name}'s start pose is "
+                                   f"{err[0] * 1000:.2f} mm / {np.degrees(err[1]):.2f}° from the demo's (another "
+                                   "robosuite or MuJoCo version?)")
+        return scene
+
+    def teleport(self, T_world_ee: np.ndarray, step: int) -> tuple[float, float]:
+        """Put the hand at ``T_world_ee`` by IK (joints inside the limits' margin) as step ``step`` of the episode,
+        for the ``expert`` label rule. Returns the residual (position m, rotation rad)."""
+        q = self.env.sim.data.qpos[self._robot._ref_joint_pos_indexes].copy()
+        err = self._teleport(np.asarray(T_world_ee, dtype=np.float64), q)
+        self._steps = int(step)
+        return err
 
     def close(self) -> None:
         env, self.env = getattr(self, "env", None), None

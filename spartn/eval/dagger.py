@@ -52,7 +52,8 @@ class DaggerConfig:
     ema: float = 0.0
     lr_schedule: str = "constant"
     seed: int = 0
-    max_steps: int = 40
+    #: rollout cap; None: the scene's own (40 on the bundled benchmark, DESIGN §5; robosuite's per task).
+    max_steps: int | None = None
     #: ``(first, stop)``: relabel only the rollout steps ``first <= t < stop``; the default is GA-DDPG's window (module
     #: docstring); None relabels every visited state (the rule before 2026-12-18).
     label_steps: tuple[int, int] | None = (6, 12)
@@ -134,19 +135,19 @@ def collect_relabels(policy, objects, seeds, scene_config=None, start_index: int
     """
     from spartn.eval.rollout import rollout_episode
     from spartn.progress import progress_bar
-    from spartn.sim.expert import make_expert
-    from spartn.sim.scene import GraspScene
+    from spartn.sim.benchmarks import make_expert, make_scene, reset_scene
 
     demos, success = [], []
-    scene = GraspScene(scene_config)
+    scene = make_scene(scene_config)
     try:
         with progress_bar(quiet) as bar:
             task = bar.add_task("dagger rollouts", total=len(seeds))
             for i, (obj, s) in enumerate(zip(objects, seeds, strict=True)):
-                scene.reset(obj, int(s))
+                reset_scene(scene, obj, int(s))
                 if hasattr(policy, "reset"):
                     policy.reset()
-                record = rollout_episode(scene, policy, max_steps=max_steps, expert=make_expert(expert, relabel=True),
+                record = rollout_episode(scene, policy, max_steps=max_steps,
+                                         expert=make_expert(scene.config, expert, relabel=True),
                                          label_steps=label_steps)
                 success.append(bool(record.success))
                 demo = relabelled_demo(record, f"demo_{start_index + i}", obj.name)
@@ -183,18 +184,10 @@ def _finished_rounds(path: Path, identity: dict, last: int) -> tuple[list[dict],
     return rounds, aggregate
 
 
-def _scene_config(meta: DatasetMeta):
-    from spartn.sim.scene import SceneConfig
-
-    env = meta.env_args or {}
-    cfg = SceneConfig.from_dict(env.get("env_kwargs", {}))  # what spartn.sim.collect stores
-    cfg.height, cfg.width = int(meta.camera.height), int(meta.camera.width)
-    return cfg
-
-
 def dagger(config: DaggerConfig) -> dict:
     """Run DAgger; returns the summary (also written to ``out/summary.json``) with the final checkpoint path."""
     from spartn.policy import Policy, TrainConfig, train
+    from spartn.sim.benchmarks import config_from_meta, episode_cap
     from spartn.sim.objects import resolve_objects
 
     cfg = config
@@ -202,7 +195,8 @@ def dagger(config: DaggerConfig) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     meta = read_meta(cfg.data)
     objects = resolve_objects(cfg.objects)
-    scene_config = _scene_config(meta)
+    scene_config = config_from_meta(meta)
+    max_steps = int(cfg.max_steps or episode_cap(scene_config))
     expert = cfg.expert or str(meta.attrs.get("expert", "deadline"))
 
     def bc(round_dir: Path, extra) -> Path:
@@ -216,6 +210,7 @@ def dagger(config: DaggerConfig) -> dict:
     progress_path = out / "progress.json"
     identity = {k: v for k, v in cfg.to_dict().items() if k not in ("quiet", "device", "threads", "rounds")}
     identity["expert"] = expert
+    identity["max_steps"] = max_steps  # resolved: the bundled benchmark's 40, as runs before the default was None
     rounds, aggregate = _finished_rounds(progress_path, identity, cfg.rounds)
 
     def save_progress() -> None:
@@ -236,7 +231,7 @@ def dagger(config: DaggerConfig) -> dict:
         picks, seeds = episode_plan(cfg.seed, r, cfg.episodes_per_round, len(objects))
         demos, success = collect_relabels(policy, [objects[i] for i in picks], seeds, scene_config,
                                           start_index=len(aggregate),
-                                          max_steps=cfg.max_steps, quiet=cfg.quiet, expert=expert,
+                                          max_steps=max_steps, quiet=cfg.quiet, expert=expert,
                                           label_steps=cfg.label_steps)
         aggregate += demos
         round_dir = out / f"round_{r}"

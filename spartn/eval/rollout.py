@@ -23,6 +23,7 @@ import numpy as np
 
 from spartn.atomic import atomic_path, exit_on_sigterm, sweep_stale, workers_stopped_on_sigterm, write_text
 from spartn.data.shards import digest, file_digest
+from spartn.sim.benchmarks import episode_cap, make_scene, reset_scene, scene_config, scene_object_name
 from spartn.sim.objects import ObjectSpec, resolve_objects
 
 
@@ -62,19 +63,22 @@ class RandomPolicy:
 
 
 class ExpertPolicy:
-    """The scripted expert as a policy; it reads the simulator state, so it is bound to the scene it acts in."""
+    """The scripted expert as a policy; it reads the simulator state, so it is bound to the scene it acts in (and
+    is that scene's simulator's expert, :func:`spartn.sim.benchmarks.make_expert`)."""
 
     def __init__(self):
-        from spartn.sim.expert import Expert
-
-        self.expert = Expert()
+        self.expert = None
         self.scene = None
 
     def bind_scene(self, scene) -> None:
-        self.scene = scene
+        from spartn.sim.benchmarks import make_expert
+
+        if self.scene is not scene:
+            self.scene, self.expert = scene, make_expert(scene.config)
 
     def reset(self, seed: int | None = None) -> None:
-        self.expert.reset()
+        if self.expert is not None:
+            self.expert.reset()
 
     def act(self, image: np.ndarray, T_world_ee: np.ndarray, step: int | None = None) -> np.ndarray:
         if self.scene is None:
@@ -123,7 +127,7 @@ def rollout_episode(scene, policy, max_steps: int = 40, expert=None, record_imag
     """Run ``policy`` from the scene's current (freshly reset) state until it grasps or ``max_steps`` pass.
 
     Args:
-        scene: a reset :class:`spartn.sim.scene.GraspScene`.
+        scene: a reset scene (:class:`spartn.sim.scene.GraspScene`, or robosuite's, :mod:`spartn.sim.benchmarks`).
         policy: ``act(image, T_world_ee[, step=t]) -> (7,)``; bound to the scene first if it has ``bind_scene``.
             ``step`` is the number of actions taken so far in this episode.
         max_steps: episode cap (DESIGN §5: 40, twice the expert's ~20).
@@ -166,7 +170,7 @@ def rollout_episode(scene, policy, max_steps: int = 40, expert=None, record_imag
         gripper_qpos=np.stack(qpos) if qpos else np.zeros((0, 2)),
         success=bool(scene.success),
         steps=n,
-        object=scene.obj.name if scene.obj is not None else None,
+        object=scene_object_name(scene),
         seed=scene.seed,
         scene=scene.scene_attrs(),
     )
@@ -196,17 +200,15 @@ _WORKER: dict = {}
 
 
 def _worker_init(policy_spec, config_dict: dict | None) -> None:
-    from spartn.sim.scene import GraspScene, SceneConfig
-
     exit_on_sigterm()  # a pool worker: SIGTERM unwinds it like Ctrl-C (a video being written is removed)
-    _WORKER["scene"] = GraspScene(SceneConfig.from_dict(config_dict))
+    _WORKER["scene"] = make_scene(config_dict)
     _WORKER["policy"] = make_policy(policy_spec)
 
 
 def _run_trial(job: tuple) -> dict:
     obj_dict, t, scene_seed, video, max_steps = job
     scene, policy = _WORKER["scene"], _WORKER["policy"]
-    scene.reset(ObjectSpec.from_dict(obj_dict), scene_seed)
+    reset_scene(scene, ObjectSpec.from_dict(obj_dict), scene_seed)
     _reset_policy(policy, scene_seed)
     rec = rollout_episode(scene, policy, max_steps=max_steps, record_images=video)
     out = {"object": obj_dict["name"], "trial": t, "seed": scene_seed, "success": rec.success, "steps": rec.steps}
@@ -281,8 +283,8 @@ def evaluate(policy, objects, trials: int, seed: int, out_dir, videos: int = 0, 
         out_dir: output folder (``results.json``, ``videos/*.mp4``).
         videos: number of rollouts (the first ``videos`` trials in order) saved as mp4.
         workers: processes.
-        config: :class:`spartn.sim.scene.SceneConfig` (default: the benchmark's, at the image size a checkpoint
-            was trained on).
+        config: :class:`spartn.sim.scene.SceneConfig` or :class:`spartn.envs.robosuite.RobosuiteConfig` (default:
+            the one ``objects`` need, :mod:`spartn.sim.benchmarks`, at the image size a checkpoint was trained on).
         keep_trials: keep ``trials.parts/`` after success.
         close: who closes the gripper, ``"policy"`` or ``"env"`` (:attr:`SceneConfig.close`; without ``config``).
     Returns:
@@ -291,7 +293,6 @@ def evaluate(policy, objects, trials: int, seed: int, out_dir, videos: int = 0, 
         ``max_steps`` (the episode cap the trials ran under).
     """
     from spartn.progress import progress_bar
-    from spartn.sim.scene import SceneConfig
 
     if trials <= 0:
         raise ValueError(f"trials must be positive, got {trials}")
@@ -303,9 +304,9 @@ def evaluate(policy, objects, trials: int, seed: int, out_dir, videos: int = 0, 
     # fails as one error before any output exists (inside a pool's initializer it was a BrokenProcessPool).
     resolved = make_policy(policy, threads=None if pooled else 1)
     size = getattr(resolved, "image_size", None)  # the wrist camera renders at the size the policy was trained on
-    cfg = config or (SceneConfig(close=close) if size is None
-                     else SceneConfig(height=int(size[0]), width=int(size[1]), close=close))
-    steps_cap = int(max_steps or cfg.max_steps)
+    height, width = (96, 96) if size is None else (int(size[0]), int(size[1]))
+    cfg = config or scene_config(objs, height, width, close)
+    steps_cap = int(max_steps or episode_cap(cfg))
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     jobs = []
@@ -332,15 +333,13 @@ def evaluate(policy, objects, trials: int, seed: int, out_dir, videos: int = 0, 
     with progress_bar(quiet) as bar:
         task = bar.add_task("eval", total=len(jobs), completed=len(results))
         if todo and not pooled:
-            from spartn.sim.scene import GraspScene
-
-            _WORKER["scene"] = GraspScene(cfg)
+            _WORKER["scene"] = make_scene(cfg)
             _WORKER["policy"] = resolved
             try:
                 for n, i in enumerate(todo):
                     if n and n % RECYCLE_EPISODES == 0:  # as a pooled worker is replaced: a fresh physics client
                         _WORKER["scene"].close()
-                        _WORKER["scene"] = GraspScene(cfg)
+                        _WORKER["scene"] = make_scene(cfg)
                     results[i] = _finish_trial(out_dir, jobs[i], _run_trial(jobs[i]), trial_key(jobs[i]))
                     bar.update(task, advance=1)
             finally:

@@ -13,7 +13,8 @@ import numpy as np
 from spartn.atomic import write_text
 from spartn.experiments.stats import GATE, mean_se, paired_bootstrap, validity_gate
 
-SET_TITLES = {"heldout-ood": "held-out OOD (paper: YCB)", "heldout-id": "held-out ID (paper: ShapeNet)"}
+SET_TITLES = {"heldout-ood": "held-out OOD (paper: YCB)", "heldout-id": "held-out ID (paper: ShapeNet)",
+              "robosuite:Lift": "robosuite Lift", "robosuite:PickPlaceCan": "robosuite PickPlaceCan"}
 
 
 def _eval_results(out: Path, m, seeds, set_name: str) -> list[dict]:

@@ -313,10 +313,13 @@ def run_experiment(
     need_dart = int(col.get("dart_episodes", 0)) > 0
 
     def collect_stage():
+        from spartn.sim.benchmarks import robosuite_task
         from spartn.sim.collect import code_fingerprint, collect
+        from spartn.sim.objects import resolve_objects
 
         # The simulator's code keys the demos too: a collect made by other code is never reused.
-        key = {"collect": col, "dart": need_dart, "sim_code": code_fingerprint()}
+        robosuite = robosuite_task(resolve_objects(col["objects"])) is not None
+        key = {"collect": col, "dart": need_dart, "sim_code": code_fingerprint(robosuite)}
         if (info := cache.done("collect", out / "collect", key)) is not None:
             return {**info, "cached": True}
         _log(
@@ -345,6 +348,7 @@ def run_experiment(
                 quiet=quiet,
                 expert=str(col.get("expert", "deadline")),
                 close=str(col.get("close", "policy")),
+                **({"dart_steps": tuple(col["dart_steps"])} if "dart_steps" in col else {}),  # only if set
             )
         from spartn.data import validate
 
@@ -560,7 +564,8 @@ def run_experiment(
                     legacy = {"job": job, "train": tr, "mtime": os.path.getmtime(ckpt)}
                     if cache.done("eval", unit, key, legacy) is None:
                         jobs.append({**job, "threads": eval_threads, "_unit": str(unit), "_key": key})
-        _log(quiet, f"eval: {len(jobs)} policy × set evaluations, {ev['trials']} trials per object")
+        per = f"{ev['episodes']} episodes per set" if "episodes" in ev else f"{ev['trials']} trials per object"
+        _log(quiet, f"eval: {len(jobs)} policy × set evaluations, {per}")
         results = map_jobs(_eval_job, jobs, workers=workers, ray_address=ray_address, desc="eval", quiet=quiet,
                            fresh_process=True,  # pybullet leaks ~10 MB per episode
                            resources=resources["eval"], device="cpu")

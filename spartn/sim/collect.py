@@ -8,9 +8,9 @@ Each episode is written to its own shard as soon as it ends (:mod:`spartn.data.s
 resumes per episode: the next run with the same settings reuses every finished episode and writes the same file
 an uninterrupted run writes.
 
-DART (Laskey et al. 2017, DESIGN §5): at steps 5–13, with probability 0.5, the executed motion is the expert's
-relative action composed with ε (t ~ U(±4 cm), Euler angles ~ U(±0.2 rad)); the *label* stays the expert's
-action at the visited (noisy) state, and the expert re-plans from wherever the noise took the hand.
+DART (Laskey et al. 2017, DESIGN §5): at steps 5–13 (``dart_steps``), with probability 0.5, the executed motion
+is the expert's relative action composed with ε (t ~ U(±4 cm), Euler angles ~ U(±0.2 rad)); the *label* stays the
+expert's action at the visited (noisy) state, and the expert re-plans from wherever the noise took the hand.
 """
 
 from __future__ import annotations
@@ -36,6 +36,15 @@ from spartn.data.shards import (
 )
 from spartn.geometry import decode_action, sample_noise
 from spartn.progress import progress_bar
+from spartn.sim.benchmarks import (
+    ROBOSUITE_EXPERT,
+    expert_name,
+    is_robosuite,
+    make_expert,
+    make_scene,
+    reset_scene,
+    scene_config,
+)
 from spartn.sim.objects import ObjectSpec, resolve_objects
 
 DART_STEPS = (5, 13)  # inclusive step window
@@ -56,30 +65,36 @@ def episode_objects(objects: list[ObjectSpec], episodes: int, seed: int) -> list
     return [objects[perm[i % len(objects)]] for i in range(episodes)]
 
 
-def code_fingerprint() -> str:
+def code_fingerprint(robosuite: bool = False) -> str:
     """sha256 (16 hex) of what a collected dataset depends on besides its arguments: the simulator's sources
-    (``spartn/sim/*.py``, ``spartn/geometry.py``) and the installed pybullet. The experiment runner keys its
-    collect stage with it, so a run never reuses demos made by other simulator code (a reused collect of older
-    code is one way a result stops being reproducible)."""
+    (``spartn/sim/*.py``, ``spartn/geometry.py``) and the installed pybullet; for robosuite demos also the adapter's
+    sources (``spartn/envs/*.py``) and the installed robosuite and MuJoCo. The experiment runner keys its collect
+    stage with it, so a run never reuses demos made by other simulator code (a reused collect of older code is one
+    way a result stops being reproducible)."""
     import hashlib
     from importlib import metadata
 
     root = Path(__file__).resolve().parents[1]
     h = hashlib.sha256(metadata.version("pybullet").encode())
-    for path in sorted((root / "sim").glob("*.py")) + [root / "geometry.py"]:
+    paths = sorted((root / "sim").glob("*.py")) + [root / "geometry.py"]
+    if robosuite:
+        h.update(f"robosuite {metadata.version('robosuite')} mujoco {metadata.version('mujoco')}".encode())
+        paths += sorted((root / "envs").glob("*.py"))
+    for path in paths:
         h.update(path.name.encode())
         h.update(path.read_bytes())
     return h.hexdigest()[:16]
 
 
 def run_expert_episode(scene, expert, obj: ObjectSpec, scene_seed: int, dart_rng: np.random.Generator | None,
-                       depth: bool = False, name: str = "demo_0") -> Demo:
-    """One expert demonstration (optionally DART-noised) as a :class:`spartn.data.Demo`.
+                       depth: bool = False, name: str = "demo_0", dart_steps: tuple[int, int] = DART_STEPS) -> Demo:
+    """One expert demonstration (optionally DART-noised at the inclusive step window ``dart_steps``) as a
+    :class:`spartn.data.Demo`.
 
     Returns arrays over N steps: images (N, H, W, 3), ``T_world_ee`` (N, 4, 4), actions (N, 7) = the expert's
     normalised command at each visited state, gripper_qpos (N, 2), rewards/dones, optional depth (N, H, W).
     """
-    scene.reset(obj, scene_seed)
+    reset_scene(scene, obj, scene_seed)
     expert.reset()
     images, poses, actions, qpos, depths, noisy = [], [], [], [], [], []
     done = False
@@ -101,7 +116,7 @@ def run_expert_episode(scene, expert, obj: ObjectSpec, scene_seed: int, dart_rng
             # Draw the coin and the noise at every step so the stream does not depend on the window.
             coin = dart_rng.random()
             eps = sample_noise(dart_rng, 1, DART_ROT, DART_TRANS)[0]
-            if DART_STEPS[0] <= k <= DART_STEPS[1] and coin < DART_PROB and g <= 0:
+            if dart_steps[0] <= k <= dart_steps[1] and coin < DART_PROB and g <= 0:
                 T_ee_eedes = T_ee_eedes @ eps
                 perturbed = True
         noisy.append(perturbed)
@@ -130,22 +145,19 @@ _WORKER: dict = {}
 
 def _worker_init(config_dict: dict, expert: str, meta: DatasetMeta, out: str, key_digest: str,
                  pool: bool = False) -> None:
-    from spartn.sim.expert import make_expert
-    from spartn.sim.scene import GraspScene, SceneConfig
-
     if pool:  # a pool worker: SIGTERM unwinds it like Ctrl-C, so a shard being written is removed, not torn
         exit_on_sigterm()
-    _WORKER.update(scene=GraspScene(SceneConfig.from_dict(config_dict)), expert=make_expert(expert), meta=meta,
+    _WORKER.update(scene=make_scene(config_dict), expert=make_expert(config_dict, expert), meta=meta,
                    out=out, digest=key_digest)
 
 
 def _worker_episode(job: tuple) -> tuple[int, bool]:
     """Run episode ``i`` of the job and write it to its shard; returns (i, success)."""
-    i, obj_dict, seed, dart, depth = job
+    i, obj_dict, seed, dart, depth, dart_steps = job
     scene_seed, dart_seed = episode_seeds(seed, i)
     rng = np.random.default_rng(dart_seed) if dart else None
     demo = run_expert_episode(_WORKER["scene"], _WORKER["expert"], ObjectSpec.from_dict(obj_dict), scene_seed,
-                              rng, depth=depth, name=f"demo_{i}")
+                              rng, depth=depth, name=f"demo_{i}", dart_steps=dart_steps)
     success = bool(demo.success)
     write_shard(shard_path(_WORKER["out"], demo.name), demo, _WORKER["meta"], _WORKER["digest"],
                 {"success": success})
@@ -178,7 +190,7 @@ def _episodes(jobs: list[tuple], init_args: tuple, workers: int) -> Iterator[tup
 
 
 def collection_digest(objs: list[ObjectSpec], seed: int, dart: bool, depth: bool, config: dict,
-                      expert: str) -> str:
+                      expert: str, robosuite: bool = False, dart_steps: tuple[int, int] = DART_STEPS) -> str:
     """Identity of a collection's episodes: everything that fixes episode ``i`` except ``i`` (so a run with
     more ``--episodes`` reuses the first ones), the object files' sizes and mtimes, the code version and the
     simulator's sources (:func:`code_fingerprint`: before it was here, a finished file or shard made by other
@@ -190,14 +202,17 @@ def collection_digest(objs: list[ObjectSpec], seed: int, dart: bool, depth: bool
             files.append([st.st_size, st.st_mtime_ns])
         except OSError:
             files.append(None)
-    return digest({"objects": [o.to_dict() for o in objs], "files": files, "seed": int(seed), "dart": bool(dart),
-                   "depth": bool(depth), "config": config, "expert": expert, "spartn_version": SPARTN_VERSION,
-                   "sim_code": code_fingerprint()})
+    key = {"objects": [o.to_dict() for o in objs], "files": files, "seed": int(seed), "dart": bool(dart),
+           "depth": bool(depth), "config": config, "expert": expert, "spartn_version": SPARTN_VERSION,
+           "sim_code": code_fingerprint(robosuite)}
+    if dart and tuple(dart_steps) != DART_STEPS:  # the default window keys as before the option existed
+        key["dart_steps"] = list(dart_steps)
+    return digest(key)
 
 
 def collect(objects, episodes: int, seed: int, out, dart: bool = False, workers: int = 1, image_size: int = 96,
             depth: bool = False, quiet: bool = False, config=None, expert: str = "deadline",
-            keep_shards: bool = False, close: str = "policy") -> Path:
+            keep_shards: bool = False, close: str = "policy", dart_steps: tuple[int, int] | None = None) -> Path:
     """Collect ``episodes`` expert demonstrations into a DESIGN §3 file at ``out`` (atomic write), resumably.
 
     Every episode is written to ``<out>.parts/demo_<i>.hdf5`` when it ends; a run with the same settings reuses
@@ -207,42 +222,56 @@ def collect(objects, episodes: int, seed: int, out, dart: bool = False, workers:
         objects: an ``--objects`` spec (``"train"``, paths, …) or a list of :class:`ObjectSpec`.
         episodes: number of demos (failed ones kept, flagged ``success = False``).
         seed: collection seed; demo ``i`` depends only on (seed, i).
-        dart: inject DART noise at steps 5–13 (the labels stay the expert's).
+        dart: inject DART noise at steps ``dart_steps`` (the labels stay the expert's).
         workers: processes (each owns one scene); the output does not depend on it.
         image_size: square image side (pixels).
-        depth: also store ``obs/robot0_eye_in_hand_depth``.
-        config: a :class:`spartn.sim.scene.SceneConfig` (overrides ``image_size``).
+        depth: also store ``obs/robot0_eye_in_hand_depth`` (PyBullet only).
+        config: a :class:`spartn.sim.scene.SceneConfig` or :class:`spartn.envs.robosuite.RobosuiteConfig`
+            (overrides ``image_size``); by default the one ``objects`` need (:mod:`spartn.sim.benchmarks`).
         expert: ``"deadline"`` (GA-DDPG's 20-step planner, the default) or ``"capped"`` (the earlier expert);
-            see :mod:`spartn.sim.expert`.
+            see :mod:`spartn.sim.expert`. A robosuite task has one expert, its scripted one
+            (``"robosuite-scripted"``; the default name stands for it too).
         keep_shards: keep ``<out>.parts/`` after the merge (by default it is removed).
         close: who closes the gripper, ``"policy"`` or ``"env"`` (:attr:`SceneConfig.close`; without ``config``).
+        dart_steps: DART's inclusive step window ``(first, last)``; None: :data:`DART_STEPS` (5–13, GA-DDPG's).
+            A robosuite Lift demo closes at about step 7, so its noise belongs earlier.
     Returns:
         the output path.
     """
     from spartn.sim.expert import EXPERTS
-    from spartn.sim.scene import GraspScene, SceneConfig
 
     if episodes <= 0:
         raise ValueError(f"episodes must be positive, got {episodes}")
-    if expert not in EXPERTS:
-        raise ValueError(f"unknown expert {expert!r}: choose one of {', '.join(EXPERTS)}")
     objs = objects if (isinstance(objects, list) and objects and isinstance(objects[0], ObjectSpec)) \
         else resolve_objects(objects)
-    cfg = config or SceneConfig(height=image_size, width=image_size, close=close)
-    probe = GraspScene(cfg)
+    cfg = config or scene_config(objs, image_size, image_size, close)
+    robosuite = is_robosuite(cfg)
+    if robosuite and expert not in ("deadline", ROBOSUITE_EXPERT):
+        raise ValueError(f"expert {expert!r}: a robosuite task has one expert, {ROBOSUITE_EXPERT}")
+    if not robosuite and expert not in EXPERTS:
+        raise ValueError(f"unknown expert {expert!r}: choose one of {', '.join(EXPERTS)}")
+    if robosuite and depth:
+        raise ValueError("depth: robosuite collections store RGB only")
+    expert = expert_name(cfg, expert)
+    window = DART_STEPS if dart_steps is None else (int(dart_steps[0]), int(dart_steps[1]))
+    if not 0 <= window[0] <= window[1]:
+        raise ValueError(f"dart_steps: need 0 <= first <= last, got {tuple(dart_steps)}")
+    probe = make_scene(cfg)
     camera, mask = probe.camera_info(), probe.gripper_mask()
+    env_args = probe.env_args() if robosuite else \
+        {"env_name": "spartn-sim-grasp", "type": "spartn.sim", "env_kwargs": cfg.to_dict()}
     probe.close()
     spec = objects if isinstance(objects, str) else [o.name for o in objs]
     meta = DatasetMeta(
         camera=camera,
         gripper_mask=mask,
         action_scale=np.asarray(cfg.action_scale, dtype=np.float64),
-        env_args={"env_name": "spartn-sim-grasp", "type": "spartn.sim", "env_kwargs": cfg.to_dict(),
-                  "objects": spec, "dart": dart, "seed": int(seed), "expert": expert},
+        env_args={**env_args, "objects": spec, "dart": dart, "seed": int(seed), "expert": expert,
+                  **({"dart_steps": list(window)} if dart else {})},
         attrs={"collector": "expert", "expert": expert, "dart": bool(dart), "seed": int(seed)},
     )
     out = Path(out)
-    key = collection_digest(objs, seed, dart, depth, cfg.to_dict(), expert)
+    key = collection_digest(objs, seed, dart, depth, cfg.to_dict(), expert, robosuite, window)
     meta.attrs["collection_hash"] = key
     if _already_collected(out, key, episodes):  # the same command again after it completed: nothing to do
         if not keep_shards:
@@ -252,7 +281,8 @@ def collect(objects, episodes: int, seed: int, out, dart: bool = False, workers:
     prepare_shards(out)
     finished = {i: done_shard_stats(shard_path(out, f"demo_{i}"), key) for i in range(episodes)}
     successes = sum(bool(s["success"]) for s in finished.values() if s is not None)
-    jobs = [(i, chosen[i].to_dict(), int(seed), bool(dart), bool(depth)) for i, s in finished.items() if s is None]
+    jobs = [(i, chosen[i].to_dict(), int(seed), bool(dart), bool(depth), window)
+            for i, s in finished.items() if s is None]
     with progress_bar(quiet) as bar:
         task = bar.add_task(f"collect ({successes} ok)", total=episodes, completed=episodes - len(jobs))
         for _, success in _episodes(jobs, (cfg.to_dict(), expert, meta, str(out), key), workers):

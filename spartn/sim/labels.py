@@ -27,12 +27,12 @@ class ExpertLabeler:
 
     def fit(self, demo) -> ExpertLabelState:
         from spartn.data import DatasetError
-        from spartn.sim.expert import Expert
-        from spartn.sim.scene import GraspScene
+        from spartn.sim.benchmarks import make_expert, scene_from_attrs
 
         if "scene" not in demo.attrs:
             raise DatasetError("<dataset>", demo.name, "attrs/scene", "missing: expert labels need simulator demos")
-        return ExpertLabelState(GraspScene.from_scene_attrs(demo.attrs["scene"]), Expert(relabel=True))
+        scene = scene_from_attrs(demo.attrs["scene"])
+        return ExpertLabelState(scene, make_expert(scene.config, "deadline", relabel=True))
 
     def label(self, state: ExpertLabelState, T_world_ee: np.ndarray, step: int) -> np.ndarray:
         out = []

@@ -4,7 +4,9 @@
 * ``heldout-id``   — ``random_urdfs/900``–``999`` (held-out, same distribution: the paper's ShapeNet column),
 * ``heldout-ood``  — named everyday objects of ``pybullet_data`` (duck, teddy, mug, …), scaled to fit the 8 cm
   gripper (the paper's YCB column),
-* any user URDF / OBJ path or glob (``"my/objs/*.obj"``), comma-separated lists of all of the above.
+* any user URDF / OBJ path or glob (``"my/objs/*.obj"``), comma-separated lists of all of the above,
+* ``robosuite:Lift`` / ``robosuite:PickPlaceCan``: a robosuite task, whose object is its own (issue 25; needs the
+  ``[robosuite]`` extra, :mod:`spartn.sim.benchmarks`).
 
 Nothing is downloaded: every object ships inside the ``pybullet`` wheel.
 """
@@ -63,7 +65,9 @@ class ObjectSpec:
 
     @classmethod
     def from_dict(cls, d: dict) -> ObjectSpec:
-        return cls(name=str(d["name"]), path=str(d["path"]), scale=float(d["scale"]))
+        """The spec a dataset or job recorded. A bundled object's path names the ``pybullet_data`` of the install
+        that recorded it; where that file is gone (another venv, a moved checkout), it is found in this one's."""
+        return cls(name=str(d["name"]), path=rerooted(str(d["path"])), scale=float(d["scale"]))
 
     @property
     def is_urdf(self) -> bool:
@@ -72,6 +76,17 @@ class ObjectSpec:
 
 def data_path() -> Path:
     return Path(pybullet_data.getDataPath())
+
+
+def rerooted(path: str) -> str:
+    """``path`` if it exists; else, for a file under some ``…/pybullet_data/``, the same file under this install's
+    :func:`data_path` when it is there (the wheel's objects are the same files); else ``path`` unchanged."""
+    if os.path.exists(path) or "pybullet_data" not in Path(path).parts:
+        return path
+    parts = Path(path).parts
+    rel = Path(*parts[len(parts) - parts[::-1].index("pybullet_data"):])
+    here = data_path() / rel
+    return str(here) if here.exists() else path
 
 
 @dataclass(frozen=True)
@@ -180,6 +195,13 @@ def _expand(token: str) -> list[ObjectSpec]:
         return [fitted(token, str(data_path() / rel), ext)]
     if token.startswith("random_") and token[7:].isdigit():
         return [random_urdf(int(token[7:]))]
+    if token.startswith("robosuite:"):  # a robosuite task (spartn.sim.benchmarks); its object is the task's own
+        from spartn.envs.robosuite import TASKS
+
+        task = token[len("robosuite:"):]
+        if task not in TASKS:
+            raise ObjectSetError(f"--objects {token!r}: robosuite tasks are {', '.join(TASKS)}")
+        return [ObjectSpec(name=task, path=token)]
     paths = sorted(glob.glob(os.path.expanduser(token))) if any(c in token for c in "*?[") else [token]
     paths = [p for p in paths if os.path.isfile(p) and p.lower().endswith((".urdf", ".obj"))]
     if not paths:
@@ -195,7 +217,7 @@ def resolve_objects(spec: str | list[str]) -> list[ObjectSpec]:
 
     Args:
         spec: ``"train"``, ``"heldout-id"``, ``"heldout-ood"``, an OOD object name (``"duck"``), ``random_042``,
-            a URDF/OBJ path or glob, or a comma-separated string / list of these.
+            a URDF/OBJ path or glob, ``robosuite:TASK``, or a comma-separated string / list of these.
     Returns:
         list[ObjectSpec]. Raises :class:`ObjectSetError` (a ``ValueError``) when a token matches nothing.
     """

@@ -58,7 +58,7 @@ def test_oracle_view_hides_the_robot_and_matches_the_observation_elsewhere(scene
     image, T_world_ee = scene.observe()
     mask = scene.gripper_mask()
     assert 0.05 < mask.mean() < 0.5 and mask[-1].any() and not mask[0].any()  # the hand at the bottom
-    oracle = scene.render_wrist(T_world_ee @ scene.T_ee_cam)
+    oracle, depth = scene.render_wrist(T_world_ee @ scene.T_ee_cam)
     assert oracle.shape == image.shape and oracle.dtype == np.uint8
     diff = np.abs(oracle.astype(int) - image.astype(int)).max(axis=-1)
     assert (diff[~mask] <= 2).mean() > 0.995
@@ -66,14 +66,19 @@ def test_oracle_view_hides_the_robot_and_matches_the_observation_elsewhere(scene
     # the oracle renders any pose: a camera 25 cm above the cube, looking at a point 4 cm beside it
     cube = scene.object_pose()[:3, 3]
     T_world_cam = look_at(cube + np.array([0.05, 0.0, 0.25]), cube + np.array([0.0, 0.08, 0.0]), 0.3)
-    rgb = scene.render_wrist(np.stack([T_world_cam, T_world_cam]))
-    assert rgb.shape == (2, 64, 80, 3)
+    rgb, depth2 = scene.render_wrist(np.stack([T_world_cam, T_world_cam]))
+    assert rgb.shape == (2, 64, 80, 3) and depth2.shape == (2, 64, 80)
     red = (rgb[0, ..., 0] > 120) & (rgb[0, ..., 1] < 80) & (rgb[0, ..., 2] < 80)  # the red cube
     v, u = np.nonzero(red)
     seen = np.array([u.mean() + 0.5, v.mean() + 0.5])
     uv = project(scene.K, T_world_cam, cube)
     assert np.linalg.norm(uv - np.array([40, 32])) > 8
     assert np.linalg.norm(uv - seen) < 1.5, (uv, seen)
+    # depth in metres along the optical axis: the cube's near face, in front of its centre (cube ~4 cm)
+    z_centre = (invert(T_world_cam) @ np.append(cube, 1.0))[2]
+    d = depth2[0, int(seen[1]), int(seen[0])]
+    assert z_centre - 0.03 < d < z_centre, (d, z_centre)
+    assert np.isfinite(depth).all() and (depth > 0).all()
     np.testing.assert_array_equal(scene.observe()[0], image)  # rendering the oracle changed nothing
 
 
@@ -120,3 +125,18 @@ def test_pick_place_can_expert_from_a_tilted_start_and_seeded_resets():
         assert demo.success and s.env._check_success()
         assert pose_error(demo.T_world_ee[0], demo.T_world_ee[-1])[1] > 0.2
         assert (demo.actions[:, 6] > 0).any() and demo.actions[-1, 6] < 0  # closed to carry, opened to release
+
+
+def test_torch_s_compiler_imports_after_a_robosuite_render():
+    """Mesa's LLVM (EGL rendering) and triton's clashed: importing torch._inductor after a render segfaulted, which
+    killed `spartn experiment` at its first BC training after the collection (a fresh process: the order matters)."""
+    import subprocess
+    import sys
+
+    code = ("from spartn.envs.robosuite import RobosuiteConfig, RobosuiteScene\n"
+            "s = RobosuiteScene(RobosuiteConfig(task='Lift', height=32, width=32))\n"
+            "s.reset(0); s.observe(); s.close()\n"
+            "import torch\ntorch.use_deterministic_algorithms(True, warn_only=True)\nimport torch._inductor\n"
+            "print('alive')\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0 and "alive" in proc.stdout, proc.stderr[-2000:]

@@ -17,7 +17,8 @@ def test_bundled_profiles_load_and_name_known_methods(name):
     assert config["experiment"]["profile"] == name
     for m in config["methods"]["run"]:
         parse_method(m)
-    assert config["augment"]["window"] == [5, 13]
+    # GA-DDPG's DART window for its 20-step episodes; a robosuite Lift demo's static part is its ~7 first steps
+    assert config["augment"]["window"] == ([0, 13] if name == "robosuite-lite" else [5, 13])
     assert config["augment"]["alpha"] == 0.2 and config["augment"]["beta"] == 0.003
 
 
@@ -25,8 +26,9 @@ def test_bundled_profiles_load_and_name_known_methods(name):
 def test_every_profile_says_whether_the_time_input_is_on(name):
     train = load_profile(name)["train"]
     assert isinstance(train["time_input"], bool) and train["horizon"] == 20
-    # paper-lite and its kin run as GA-DDPG does (use_time), as the gate probe did; quick stays RGB only
-    assert train["time_input"] is (name != "quick")
+    # paper-lite and its kin run as GA-DDPG does (use_time), as the gate probe did; quick stays RGB only, and so
+    # does robosuite-lite (its expert has no deadline)
+    assert train["time_input"] is (name not in ("quick", "robosuite-lite"))
     assert load_profile(name, ["train.time_input=true"])["train"]["time_input"] is True
 
 
@@ -52,6 +54,24 @@ def test_paper_lite_follows_the_protocol():
     assert load_profile("quick")["collect"]["close"] == "env"
 
 
+def test_robosuite_lite_follows_the_protocol_on_robosuite_s_lift():
+    """Issue 25: BC, DART, both SPARTNs and DAgger, 4 seeds, >= 100 episodes of the task per seed; DART noise and
+    DAgger labels where a Lift episode has its motion (it closes near step 7)."""
+    from spartn.experiments.runner import trials_per_object
+    from spartn.sim.benchmarks import robosuite_task
+    from spartn.sim.objects import resolve_objects
+
+    config = load_profile("robosuite-lite")
+    assert {"bc", "dart", "spartn", "spartn-oracle", "dagger"} <= set(config["methods"]["run"])
+    assert len(config["experiment"]["seeds"]) >= 4
+    assert robosuite_task(resolve_objects(config["collect"]["objects"])) == "Lift"
+    for set_name in config["eval"]["sets"]:
+        objs = resolve_objects(set_name)
+        assert robosuite_task(objs) == "Lift" and len(objs) * trials_per_object(config["eval"], len(objs)) >= 100
+    assert config["collect"]["close"] == "policy" and config["collect"]["dart_steps"] == [1, 6]
+    assert config["dagger"]["label_steps"] == [0, 40]
+
+
 def test_overrides_are_parsed_and_checked():
     config = load_profile("quick", ["train.steps=42", "methods.run=['bc']", "collect.objects=heldout-id"])
     assert config["train"]["steps"] == 42
@@ -66,6 +86,11 @@ def test_overrides_are_parsed_and_checked():
     assert config["resources"] == {"nerf": {"gpus": 0.25, "cpus": 2}} and config["train"]["device"] == "cuda"
     with pytest.raises(ValueError, match="no key 'devices' in"):
         load_profile("quick", ["train.devices=cuda"])
+    # quick has no [dagger] section nor an episode budget: both are optional keys, so an override may set them
+    config = load_profile("quick", ["eval.episodes=100", "dagger.rounds=2", "dagger.episodes_per_round=20",
+                                    "collect.dart_steps=[1, 6]"])
+    assert config["eval"]["episodes"] == 100 and config["dagger"] == {"rounds": 2, "episodes_per_round": 20}
+    assert config["collect"]["dart_steps"] == [1, 6]
     # The training recipe and the label rule: no bundled profile sets them, so only an override can (issue 16's
     # seed-spread recipe, issue 17's label matrix); the runner passes them on to the jobs.
     config = load_profile("paper-lite", ["train.ema=0.999", "train.lr_schedule=cosine", "augment.label=deadline"])

@@ -256,7 +256,7 @@ def test_other_simulator_code_recollects_and_only_changed_demos_rerun_the_rest(t
     downstream = {("augment", "homography"), ("train", "bc"), ("train", "ha"), ("eval", "bc"), ("eval", "ha")}
     assert rerun() == collects | downstream
     assert rerun() == set()
-    monkeypatch.setattr(spartn.sim.collect, "code_fingerprint", lambda: "other-code")
+    monkeypatch.setattr(spartn.sim.collect, "code_fingerprint", lambda robosuite=False: "other-code")
     assert rerun() == collects  # the same bytes: the later stages stay cached
     fake = spartn.sim.collect.collect
 
@@ -266,7 +266,7 @@ def test_other_simulator_code_recollects_and_only_changed_demos_rerun_the_rest(t
         return path
 
     monkeypatch.setattr(spartn.sim.collect, "collect", other_demos)
-    monkeypatch.setattr(spartn.sim.collect, "code_fingerprint", lambda: "third-code")
+    monkeypatch.setattr(spartn.sim.collect, "code_fingerprint", lambda robosuite=False: "third-code")
     assert rerun() == collects | downstream
 
 
@@ -335,6 +335,8 @@ def test_the_simulator_fingerprint_follows_its_sources(tmp_path, monkeypatch):
     a = collect_mod.code_fingerprint()
     assert a == collect_mod.code_fingerprint() and len(a) == 16
     real = Path.read_bytes
+    monkeypatch.setattr(Path, "read_bytes", lambda self: real(self) + (b"#" if self.name == "robosuite.py" else b""))
+    assert collect_mod.code_fingerprint() == a  # the robosuite adapter keys robosuite demos only: caches stay
     monkeypatch.setattr(Path, "read_bytes", lambda self: real(self) + (b"#" if self.name == "expert.py" else b""))
     assert collect_mod.code_fingerprint() != a
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from typer.testing import CliRunner
 
 from spartn.cli import SpartnInputError, app
@@ -29,3 +30,31 @@ def test_bad_object_set_is_an_input_error(tmp_path):
     assert isinstance(r.exception, SpartnInputError)
     r = CliRunner().invoke(app, ["eval", "--policy", str(tmp_path / "missing.pt")])
     assert isinstance(r.exception, SpartnInputError)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["collect", "--objects", "robosuite:Lift,duck"], "runs alone"),
+    (["collect", "--objects", "robosuite:Stack"], "robosuite tasks are Lift, PickPlaceCan"),
+    (["collect", "--objects", "robosuite:Lift", "--close", "env"], "robosuite's gripper is the policy's"),
+    (["eval", "--objects", "robosuite:Lift", "--close", "env"], "robosuite's gripper is the policy's"),
+    (["collect", "--objects", "robosuite:Lift", "--expert", "capped"], "one expert, robosuite-scripted"),
+    (["collect", "--objects", "robosuite:Lift", "--depth"], "RGB only"),
+    (["collect", "--objects", "duck", "--dart", "--dart-steps", "9-3"], "one window FIRST-LAST"),
+    (["collect", "--objects", "duck", "--dart", "--dart-steps", "1,4"], "one window FIRST-LAST"),
+])
+def test_robosuite_and_dart_window_input_errors(tmp_path, args, message):
+    """Refused before a scene is built (none of these needs robosuite installed), and nothing is written."""
+    r = CliRunner().invoke(app, [*args, "--out", str(tmp_path / "x")])
+    assert isinstance(r.exception, SpartnInputError) and message in str(r.exception), r.output
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_robosuite_task_without_the_extra_names_the_install(tmp_path):
+    import importlib.util
+
+    if importlib.util.find_spec("robosuite") is not None:
+        pytest.skip("robosuite is installed here")
+    r = CliRunner().invoke(app, ["collect", "--objects", "robosuite:Lift", "--out", str(tmp_path / "x.hdf5")])
+    assert isinstance(r.exception, SpartnInputError)
+    assert "bash scripts/bootstrap.sh --robosuite" in str(r.exception)
+    assert not (tmp_path / "x.hdf5").exists()

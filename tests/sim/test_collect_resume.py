@@ -85,7 +85,7 @@ def test_a_collection_made_by_other_simulator_code_is_not_reused(tmp_path, monke
     monkeypatch.setattr(collect_mod, "run_expert_episode", lambda *a, **kw: ran.append(kw["name"]) or real(*a, **kw))
     collect(out=out, keep_shards=True, **ARGS)
     assert ran == [] and out.read_bytes() == reference  # the same code: nothing runs
-    monkeypatch.setattr(collect_mod, "code_fingerprint", lambda: "other simulator code")
+    monkeypatch.setattr(collect_mod, "code_fingerprint", lambda robosuite=False: "other simulator code")
     collect(out=out, keep_shards=True, **ARGS)
     assert ran == [f"demo_{i}" for i in range(EPISODES)]
     ran.clear()
