@@ -31,7 +31,8 @@ OBJECTS_HELP = ("train | heldout-id | heldout-ood | object names | URDF/OBJ path
 
 
 CLOSE_HELP = ("Who closes the gripper: policy (the action's g > 0) | env (GA-DDPG's protocol: the policy only moves, "
-              "the scene closes where a close lifts the object).")
+              "the scene closes where a close lifts the object) | depth (the policy only moves, the scene closes "
+              "once, when the object is between the fingers by GA-DDPG's depth heuristic, or at the last step).")
 
 
 def _close_or_fail(close: str) -> None:
@@ -67,19 +68,16 @@ def collect(
 ):
     """Collect scripted-expert grasping demonstrations in the bundled PyBullet benchmark (resumes per episode)."""
     from spartn.data import validate as validate_file
-    from spartn.sim.benchmarks import ROBOSUITE_EXPERT, robosuite_task
+    from spartn.sim.benchmarks import scene_config
+    from spartn.sim.collect import check_settings
     from spartn.sim.collect import collect as run_collect
-    from spartn.sim.expert import EXPERTS
 
     _close_or_fail(close)
     objs = _objects_or_fail(objects, close)
-    robosuite = robosuite_task(objs) is not None
-    if robosuite and expert not in ("deadline", ROBOSUITE_EXPERT):
-        raise SpartnInputError(f"--expert {expert!r}: a robosuite task has one expert, {ROBOSUITE_EXPERT}")
-    if not robosuite and expert not in EXPERTS:
-        raise SpartnInputError(f"--expert {expert!r}: choose one of {', '.join(EXPERTS)}")
-    if robosuite and depth:
-        raise SpartnInputError("--depth: robosuite collections store RGB only")
+    try:
+        check_settings(scene_config(objs, close=close), expert, depth)
+    except ValueError as err:
+        raise SpartnInputError(f"--{err}") from None
     window = parse_range(dart_steps)
     if window is None or len(window) < 1 or window != list(range(window[0], window[-1] + 1)):
         raise SpartnInputError(f"--dart-steps {dart_steps!r}: expected one window FIRST-LAST, e.g. 5-13")

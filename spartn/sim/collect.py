@@ -210,6 +210,20 @@ def collection_digest(objs: list[ObjectSpec], seed: int, dart: bool, depth: bool
     return digest(key)
 
 
+def check_settings(config, expert: str, depth: bool) -> None:
+    """Raise ``ValueError`` (``"expert …"``, ``"depth: …"``: the option it names first) when ``expert`` or ``depth``
+    do not fit the simulator of the scene ``config``."""
+    from spartn.sim.expert import EXPERTS
+
+    robosuite = is_robosuite(config)
+    if robosuite and expert not in ("deadline", ROBOSUITE_EXPERT):
+        raise ValueError(f"expert {expert!r}: a robosuite task has one expert, {ROBOSUITE_EXPERT}")
+    if not robosuite and expert not in EXPERTS:
+        raise ValueError(f"expert {expert!r}: choose one of {', '.join(EXPERTS)}")
+    if robosuite and depth:
+        raise ValueError("depth: robosuite collections store RGB only")
+
+
 def collect(objects, episodes: int, seed: int, out, dart: bool = False, workers: int = 1, image_size: int = 96,
             depth: bool = False, quiet: bool = False, config=None, expert: str = "deadline",
             keep_shards: bool = False, close: str = "policy", dart_steps: tuple[int, int] | None = None) -> Path:
@@ -238,20 +252,13 @@ def collect(objects, episodes: int, seed: int, out, dart: bool = False, workers:
     Returns:
         the output path.
     """
-    from spartn.sim.expert import EXPERTS
-
     if episodes <= 0:
         raise ValueError(f"episodes must be positive, got {episodes}")
     objs = objects if (isinstance(objects, list) and objects and isinstance(objects[0], ObjectSpec)) \
         else resolve_objects(objects)
     cfg = config or scene_config(objs, image_size, image_size, close)
     robosuite = is_robosuite(cfg)
-    if robosuite and expert not in ("deadline", ROBOSUITE_EXPERT):
-        raise ValueError(f"expert {expert!r}: a robosuite task has one expert, {ROBOSUITE_EXPERT}")
-    if not robosuite and expert not in EXPERTS:
-        raise ValueError(f"unknown expert {expert!r}: choose one of {', '.join(EXPERTS)}")
-    if robosuite and depth:
-        raise ValueError("depth: robosuite collections store RGB only")
+    check_settings(cfg, expert, depth)
     expert = expert_name(cfg, expert)
     window = DART_STEPS if dart_steps is None else (int(dart_steps[0]), int(dart_steps[1]))
     if not 0 <= window[0] <= window[1]:

@@ -40,7 +40,15 @@ from spartn.sim.objects import ObjectSpec, object_geometry
 IK_TOLERANCE_POS = 1e-3
 IK_TOLERANCE_ROT = 5e-3
 #: Who closes the gripper (:attr:`SceneConfig.close`).
-CLOSE_MODES = ("policy", "env")
+CLOSE_MODES = ("policy", "env", "depth")
+#: ``close = "depth"``: GA-DDPG's termination heuristic (``core/utils.py``, ``depth_termination_heuristics``) in our
+#: geometry. GA-DDPG counts target-object depth pixels closer than 4.5 cm in a fixed row of its 64² wrist image,
+#: the row its camera sees between the fingertips, and retracts once more than 10·(width / 64) are. Here the same
+#: question is asked of 3-D points: the target's pixels, back-projected with their depth, that lie in this box of
+#: the EE frame (x across the finger pads, y between the open fingers (±4 cm), z behind the fingertips (0) towards
+#: the palm; metres), counted against the same 10 per 64 px of width.
+IN_GRIPPER_BOX = ((-0.012, 0.012), (-0.035, 0.035), (-0.040, -0.005))
+IN_GRIPPER_PIXELS = 10
 #: :meth:`GraspScene.closable` runs its test close only where one of the object's grasps is within this distance.
 LIFT_TEST_RADIUS = 0.06
 
@@ -106,6 +114,9 @@ class SceneConfig:
     #: ``"env"``: GA-DDPG's protocol (``env/panda_scene.py``, ``_termination`` then ``retract``): g is ignored, the
     #: policy only moves, and the environment closes and lifts after the first step that leaves the hand where a
     #: close lifts the object (:meth:`GraspScene.closable`; GA-DDPG's own rule is a depth heuristic).
+    #: ``"depth"``: that heuristic (:meth:`GraspScene.object_in_gripper`, :data:`IN_GRIPPER_BOX`): g is ignored, the
+    #: environment closes and lifts once, after the first step that leaves the target between the fingers, or
+    #: after the last step (GA-DDPG retracts at ``TOTAL_MAX_STEP`` too); success is whether that one close lifts.
     close: str = "policy"
     #: How the first EE pose is drawn: ``"gaddpg"`` (GA-DDPG's ``_sample_ef``: polar angle 0–``ee_polar_deg``
     #: from the vertical, azimuth within ±``ee_azimuth_deg`` of the object→robot direction, ±3 cm jitter, clipped
@@ -397,7 +408,8 @@ class GraspScene:
         ``g ≤ 0``: move the EE to ``T_world_ee @ T_ee_eedes`` (IK teleport; if the hand touches the object a few
         physics substeps let the object react). ``g > 0``: close the fingers, lift 10 × 3 cm, score success
         (object raised > 8 cm) and end the episode. The episode also ends after ``max_steps`` actions. With
-        ``config.close == "env"`` g is ignored and the scene closes by its own rule (:class:`SceneConfig`).
+        ``config.close`` ``"env"`` or ``"depth"`` g is ignored and the scene closes by its own rule
+        (:class:`SceneConfig`).
         """
         if self._done:
             return True
@@ -416,12 +428,37 @@ class GraspScene:
             return True
         self.set_ee_pose(self.ee_pose() @ np.asarray(T_ee_eedes, dtype=np.float64))
         self._react_to_contact()
+        last = self._steps >= self.config.max_steps
         if self.config.close == "env" and self.closable():
             self._grasp_and_lift()
             self._done = True
+        elif self.config.close == "depth" and (last or self.object_in_gripper()):
+            self._grasp_and_lift()  # one close: at the heuristic, or at the cap (GA-DDPG's retract)
+            self._done = True
         else:
-            self._done = self._steps >= self.config.max_steps
+            self._done = last
         return self._done
+
+    def object_in_gripper(self) -> bool:
+        """GA-DDPG's depth termination heuristic (:data:`IN_GRIPPER_BOX`): whether more than
+        :data:`IN_GRIPPER_PIXELS` per 64 px of width of the target object's wrist-view pixels lie, by their depth,
+        between the open fingers. Reads only the image and depth the wrist camera sees (with the object's
+        segmentation), as a real robot's heuristic would."""
+        if self.obj is None:
+            return False
+        W = self.config.width
+        _, depth, seg = self._render(self._sim, self.ee_pose() @ self.T_ee_cam, depth=True, seg=True)
+        on_object = ((seg & ((1 << 24) - 1)) == self._obj).all(axis=(1, 3))  # every sub-pixel on the target
+        v, u = np.nonzero(on_object)
+        if len(u) == 0:
+            return False
+        rays = np.linalg.solve(self.K, np.stack([u + 0.5, v + 0.5, np.ones(len(u))]))  # z = 1
+        p_cam = rays * depth[v, u]
+        p_ee = self.T_ee_cam[:3, :3] @ p_cam + self.T_ee_cam[:3, 3:4]
+        (x0, x1), (y0, y1), (z0, z1) = IN_GRIPPER_BOX
+        inside = ((p_ee[0] >= x0) & (p_ee[0] <= x1) & (p_ee[1] >= y0) & (p_ee[1] <= y1)
+                  & (p_ee[2] >= z0) & (p_ee[2] <= z1))
+        return int(inside.sum()) > IN_GRIPPER_PIXELS * W / 64
 
     def camera_info(self) -> CameraInfo:
         return CameraInfo(K=self.K.copy(), T_ee_cam=self.T_ee_cam.copy(), height=self.config.height,

@@ -68,3 +68,20 @@ def test_collect_and_eval_carry_the_mode(tmp_path):
     assert r.exit_code == 0, r.output
     assert json.loads((tmp_path / "ev" / "results.json").read_text())["success_rate"] == 1.0
     assert load_profile("quick", ["collect.close=env"])["collect"]["close"] == "env"
+
+
+def test_the_depth_heuristic_closes_once_the_object_is_between_the_fingers():
+    """``close = "depth"`` (GA-DDPG's termination heuristic): the expert's episode ends with one close, when the
+    object has come between the fingers, and lifts; a hand far away never triggers it, and at the cap the scene
+    closes once anyway (GA-DDPG retracts at its last step too)."""
+    steps_env, _, _ = _expert_episode("env")
+    steps_depth, ok_depth, grippers = _expert_episode("depth")
+    assert ok_depth and all(g < 0 for g in grippers)
+    assert steps_depth >= steps_env  # the object must be inside the gripper, not merely where a test close lifts
+    with GraspScene(SceneConfig(close="depth", max_steps=3)) as scene:
+        scene.reset(resolve_objects(OBJ)[0], SEED)
+        assert not scene.object_in_gripper()  # at the start pose, 20-50 cm away
+        open_width = scene.gripper_qpos().sum()
+        assert not scene.step(np.zeros(7)) and not scene.step(np.zeros(7))
+        assert scene.step(np.zeros(7)) and not scene.success  # the cap: one close on nothing
+        assert scene.gripper_qpos().sum() < 0.5 * open_width  # it did close
