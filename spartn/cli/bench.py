@@ -11,7 +11,7 @@ import typer
 
 from spartn.cli.common import SpartnInputError, bench_app, parse_range
 from spartn.cli.nerf import _nerf_config
-from spartn.cli.sim import _objects_or_fail
+from spartn.cli.sim import _scene_or_fail
 
 
 @bench_app.command("collect")
@@ -26,7 +26,7 @@ def bench_collect(
     """Time demonstration collection: episodes/s and render ms/frame (measured, on this machine)."""
     from spartn.bench.collect import bench_collect as run_bench
 
-    result = run_bench(_objects_or_fail(objects), episodes, seed, dart=dart, workers=workers)
+    result = run_bench(_scene_or_fail(objects)[0], episodes, seed, dart=dart, workers=workers)
     if as_json:
         typer.echo(json.dumps(result))
     else:

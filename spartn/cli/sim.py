@@ -10,20 +10,20 @@ import typer
 from spartn.cli.common import SpartnInputError, app, parse_range
 
 
-def _objects_or_fail(spec: str, close: str = "policy"):
-    """The objects of ``--objects``, refused in one line when they name nothing, mix a robosuite task with
-    others, or ask robosuite for ``--close env``."""
-    from spartn.sim.benchmarks import robosuite_task
+def _scene_or_fail(spec: str, close: str = "policy"):
+    """(objects, default scene config) of ``--objects``, refused in one line when they name nothing, mix a
+    robosuite task with others, or ask robosuite for another ``--close``
+    (:func:`spartn.sim.benchmarks.scene_config`)."""
+    from spartn.sim.benchmarks import scene_config
     from spartn.sim.objects import ObjectSetError, resolve_objects
 
     try:
         objs = resolve_objects(spec)
-        task = robosuite_task(objs)
+        return objs, scene_config(objs, close=close)
     except ObjectSetError as err:
         raise SpartnInputError(str(err)) from None
-    if task is not None and close != "policy":
-        raise SpartnInputError(f"--close {close}: robosuite's gripper is the policy's (--objects {spec})")
-    return objs
+    except ValueError as err:
+        raise SpartnInputError(f"--{err} (--objects {spec})") from None
 
 
 OBJECTS_HELP = ("train | heldout-id | heldout-ood | object names | URDF/OBJ paths or globs (comma-separated) | "
@@ -68,14 +68,13 @@ def collect(
 ):
     """Collect scripted-expert grasping demonstrations in the bundled PyBullet benchmark (resumes per episode)."""
     from spartn.data import validate as validate_file
-    from spartn.sim.benchmarks import scene_config
     from spartn.sim.collect import check_settings
     from spartn.sim.collect import collect as run_collect
 
     _close_or_fail(close)
-    objs = _objects_or_fail(objects, close)
+    objs, cfg = _scene_or_fail(objects, close)
     try:
-        check_settings(scene_config(objs, close=close), expert, depth)
+        check_settings(cfg, expert, depth)
     except ValueError as err:
         raise SpartnInputError(f"--{err}") from None
     window = parse_range(dart_steps)
@@ -109,7 +108,7 @@ def eval_cmd(
     if policy not in ("expert", "random") and not Path(policy).exists():
         raise SpartnInputError(f"--policy {policy!r}: not expert, random, nor an existing checkpoint")
     _close_or_fail(close)
-    objs = _objects_or_fail(objects, close)
+    objs, _ = _scene_or_fail(objects, close)
     results = evaluate(policy, objs, trials, seed, out, videos=videos, workers=workers, quiet=quiet, close=close)
     results["objects"] = objects
     Console().print(results_table(results, title=f"{policy} on {objects} ({trials} trials/object, seed {seed})"))

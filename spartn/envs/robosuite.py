@@ -71,7 +71,7 @@ class RobosuiteConfig:
     #: command by 0.2 a control step, so −1 → +1 takes 10).
     gripper_steps: int = 10
     action_scale: list = field(default_factory=lambda: DEFAULT_ACTION_SCALE.tolist())
-    max_steps: int | None = None  # None: the task's MAX_STEPS
+    max_steps: int | None = None  # None: the task's MAX_STEPS (filled in at construction)
     #: Start pose (GA-DDPG's ``_sample_ef``, DESIGN §5): distance from the object, polar angle from the vertical,
     #: azimuth around the object → robot-base direction, roll about the viewing axis.
     start_radius: tuple[float, float] = (0.15, 0.30)
@@ -80,6 +80,10 @@ class RobosuiteConfig:
     start_roll_deg: float = 45.0
     #: Start poses tried until the IK reaches one (drawn one at a time from the episode's generator).
     start_candidates: int = 10
+
+    def __post_init__(self) -> None:
+        if self.max_steps is None and self.task in MAX_STEPS:
+            self.max_steps = MAX_STEPS[self.task]
 
     @classmethod
     def from_dict(cls, d: dict | None) -> RobosuiteConfig:
@@ -181,8 +185,6 @@ class RobosuiteScene:
         self.config = config or RobosuiteConfig()
         if self.config.task not in TASKS:
             raise ValueError(f"unknown robosuite task {self.config.task!r}: {' | '.join(TASKS)}")
-        if self.config.max_steps is None:
-            self.config.max_steps = MAX_STEPS[self.config.task]
         default_egl()
         preload_triton()
         import robosuite

@@ -187,7 +187,7 @@ def _finished_rounds(path: Path, identity: dict, last: int) -> tuple[list[dict],
 def dagger(config: DaggerConfig) -> dict:
     """Run DAgger; returns the summary (also written to ``out/summary.json``) with the final checkpoint path."""
     from spartn.policy import Policy, TrainConfig, train
-    from spartn.sim.benchmarks import config_from_meta, episode_cap
+    from spartn.sim.benchmarks import config_from_meta
     from spartn.sim.objects import resolve_objects
 
     cfg = config
@@ -196,7 +196,7 @@ def dagger(config: DaggerConfig) -> dict:
     meta = read_meta(cfg.data)
     objects = resolve_objects(cfg.objects)
     scene_config = config_from_meta(meta)
-    max_steps = int(cfg.max_steps or episode_cap(scene_config))
+    max_steps = int(cfg.max_steps or scene_config.max_steps)
     expert = cfg.expert or str(meta.attrs.get("expert", "deadline"))
 
     def bc(round_dir: Path, extra) -> Path:

@@ -23,7 +23,7 @@ import numpy as np
 
 from spartn.atomic import atomic_path, exit_on_sigterm, sweep_stale, workers_stopped_on_sigterm, write_text
 from spartn.data.shards import digest, file_digest
-from spartn.sim.benchmarks import episode_cap, make_scene, reset_scene, scene_config, scene_object_name
+from spartn.sim.benchmarks import make_scene, reset_scene, scene_config, scene_object_name
 from spartn.sim.objects import ObjectSpec, resolve_objects
 
 
@@ -306,7 +306,7 @@ def evaluate(policy, objects, trials: int, seed: int, out_dir, videos: int = 0, 
     size = getattr(resolved, "image_size", None)  # the wrist camera renders at the size the policy was trained on
     height, width = (96, 96) if size is None else (int(size[0]), int(size[1]))
     cfg = config or scene_config(objs, height, width, close)
-    steps_cap = int(max_steps or episode_cap(cfg))
+    steps_cap = int(max_steps or cfg.max_steps)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     jobs = []

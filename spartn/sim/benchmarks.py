@@ -15,11 +15,9 @@ dict (what worker processes and ``env_args`` carry), robosuite's says ``"benchma
 
 from __future__ import annotations
 
-from spartn.sim.objects import ObjectSetError, ObjectSpec
+from spartn.sim.objects import ROBOSUITE_PREFIX, ObjectSetError, ObjectSpec
 
 ROBOSUITE = "robosuite"
-#: ``--objects robosuite:TASK`` names a robosuite task (:data:`spartn.envs.robosuite.TASKS`).
-ROBOSUITE_PREFIX = "robosuite:"
 #: The one expert robosuite has (its demos' ``expert`` attribute).
 ROBOSUITE_EXPERT = "robosuite-scripted"
 
@@ -124,15 +122,6 @@ def expert_name(config, name: str) -> str:
     return ROBOSUITE_EXPERT if is_robosuite(config) else name
 
 
-def episode_cap(config) -> int:
-    """The episode's step cap under ``config`` (robosuite's default cap is its task's)."""
-    if is_robosuite(config) and config.max_steps is None:
-        from spartn.envs.robosuite import MAX_STEPS
-
-        return int(MAX_STEPS[config.task])
-    return int(config.max_steps)
-
-
 def scene_from_attrs(attrs: dict | str):
     """Rebuild a demo's static scene from ``Demo.attrs["scene"]``, in the simulator that recorded it (the oracle
     synthesizer's and the ``expert`` label rule's)."""
@@ -161,5 +150,5 @@ def config_from_meta(meta):
 
 
 __all__ = ["ROBOSUITE", "ROBOSUITE_EXPERT", "ROBOSUITE_PREFIX", "config_from_dict", "config_from_meta",
-           "episode_cap", "expert_name", "is_robosuite", "make_expert", "make_scene", "reset_scene",
+           "expert_name", "is_robosuite", "make_expert", "make_scene", "reset_scene",
            "robosuite_task", "scene_config", "scene_from_attrs", "scene_object_name"]

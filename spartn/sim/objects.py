@@ -44,6 +44,11 @@ OOD_OBJECTS: tuple[tuple[str, str, float], ...] = (
 )
 
 
+#: ``--objects robosuite:TASK`` names a robosuite task (:data:`spartn.envs.robosuite.TASKS`;
+#: :mod:`spartn.sim.benchmarks`).
+ROBOSUITE_PREFIX = "robosuite:"
+
+
 class ObjectSetError(ValueError):
     """An ``--objects`` spec names nothing that exists."""
 
@@ -195,10 +200,10 @@ def _expand(token: str) -> list[ObjectSpec]:
         return [fitted(token, str(data_path() / rel), ext)]
     if token.startswith("random_") and token[7:].isdigit():
         return [random_urdf(int(token[7:]))]
-    if token.startswith("robosuite:"):  # a robosuite task (spartn.sim.benchmarks); its object is the task's own
+    if token.startswith(ROBOSUITE_PREFIX):  # a robosuite task (spartn.sim.benchmarks); its object is its own
         from spartn.envs.robosuite import TASKS
 
-        task = token[len("robosuite:"):]
+        task = token[len(ROBOSUITE_PREFIX):]
         if task not in TASKS:
             raise ObjectSetError(f"--objects {token!r}: robosuite tasks are {', '.join(TASKS)}")
         return [ObjectSpec(name=task, path=token)]

@@ -446,18 +446,15 @@ class GraspScene:
         segmentation), as a real robot's heuristic would."""
         if self.obj is None:
             return False
-        W = self.config.width
+        from spartn.nerf.rays import pixel_directions
+
+        H, W = self.config.height, self.config.width
         _, depth, seg = self._render(self._sim, self.ee_pose() @ self.T_ee_cam, depth=True, seg=True)
         on_object = ((seg & ((1 << 24) - 1)) == self._obj).all(axis=(1, 3))  # every sub-pixel on the target
-        v, u = np.nonzero(on_object)
-        if len(u) == 0:
-            return False
-        rays = np.linalg.solve(self.K, np.stack([u + 0.5, v + 0.5, np.ones(len(u))]))  # z = 1
-        p_cam = rays * depth[v, u]
-        p_ee = self.T_ee_cam[:3, :3] @ p_cam + self.T_ee_cam[:3, 3:4]
-        (x0, x1), (y0, y1), (z0, z1) = IN_GRIPPER_BOX
-        inside = ((p_ee[0] >= x0) & (p_ee[0] <= x1) & (p_ee[1] >= y0) & (p_ee[1] <= y1)
-                  & (p_ee[2] >= z0) & (p_ee[2] <= z1))
+        p_cam = pixel_directions(self.K, H, W)[on_object] * depth[on_object, None]  # (n, 3): rays at z = 1 × depth
+        p_ee = p_cam @ self.T_ee_cam[:3, :3].T + self.T_ee_cam[:3, 3]
+        lo, hi = np.asarray(IN_GRIPPER_BOX).T
+        inside = ((p_ee >= lo) & (p_ee <= hi)).all(axis=1)
         return int(inside.sum()) > IN_GRIPPER_PIXELS * W / 64
 
     def camera_info(self) -> CameraInfo:

@@ -11,7 +11,6 @@ from spartn.envs.robosuite import RobosuiteConfig
 from spartn.sim.benchmarks import (
     config_from_dict,
     config_from_meta,
-    episode_cap,
     expert_name,
     is_robosuite,
     robosuite_task,
@@ -60,10 +59,10 @@ def test_config_dicts_round_trip_to_their_own_simulator():
 
 
 def test_episode_cap_is_the_task_s_unless_set():
-    assert episode_cap(RobosuiteConfig(task="Lift")) == 40
-    assert episode_cap(RobosuiteConfig(task="PickPlaceCan")) == 60
-    assert episode_cap(RobosuiteConfig(task="PickPlaceCan", max_steps=7)) == 7
-    assert episode_cap(SceneConfig(max_steps=33)) == 33
+    assert RobosuiteConfig(task="Lift").max_steps == 40
+    assert RobosuiteConfig(task="PickPlaceCan").max_steps == 60
+    assert RobosuiteConfig(task="PickPlaceCan", max_steps=7).max_steps == 7
+    assert RobosuiteConfig.from_dict({"task": "PickPlaceCan", "max_steps": None}).max_steps == 60  # older dicts
 
 
 def test_config_from_meta_reads_either_simulator_s_env_args():
