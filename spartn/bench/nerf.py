@@ -103,11 +103,22 @@ def audit_fields(dataset_path, nerfs_dir, demos: list[int] | None = None, alpha:
     return report
 
 
+def _audit_means(rows: list[dict]) -> dict:
+    return {f"{k}_mean": _mean(rows, k) for k in (
+        "psnr_heldout", "ssim_heldout", "psnr_perturbed", "ssim_perturbed", "psnr_perturbed_near", "far_pixel_fraction",
+        "psnr_perturbed_observed", "unobserved_fraction", "psnr_perturbed_splat", "ssim_perturbed_splat",
+        "splat_hole_fraction", "scan_views")}
+
+
 def bench_nerf(n_demos: int = 10, data=None, config: FieldConfig | None = None, device=None, threads=None,
-               seed: int = 0, workdir=None, quiet: bool = True) -> dict:
+               seed: int = 0, workdir=None, quiet: bool = True, scan: int = 0) -> dict:
     """``spartn bench nerf``: fit ``n_demos`` benchmark demos (held-out frames left out), audit them,
     time batched rendering (64 perturbed 96×96 views per field). Demos come from ``data`` or are collected
-    with ``spartn.sim.collect``. ``quiet=False`` prints one JSON line per demo to stderr as it finishes.
+    with ``spartn.sim.collect`` (``scan`` pre-demo scan views each, paper §5.1). ``quiet=False`` prints one JSON
+    line per demo to stderr as it finishes.
+
+    Demos with a scan are fitted twice: with it (the top-level numbers, fit time included) and without it
+    (``"without_scan"``: the same audit means and fit times), so the scan's effect is measured on the same demos.
     """
     import tempfile
 
@@ -124,11 +135,12 @@ def bench_nerf(n_demos: int = 10, data=None, config: FieldConfig | None = None, 
         if data is None:
             from spartn.sim.collect import collect
 
-            data = collect("train", episodes=n_demos, seed=seed, out=work / "demos.hdf5", quiet=True)
+            data = collect("train", episodes=n_demos, seed=seed, out=work / "demos.hdf5", quiet=True, scan=scan)
         names = demo_names(data)[:n_demos]
         from spartn.nerf.splat import bake, render_splat
 
         fit_seconds, steps_done, rows, fps, fps_splat, bake_seconds = [], [], [], [], [], []
+        plain_rows, plain_seconds = [], []
         for name in names:
             demos_, meta = load_demos(data, [name], check=False)
             demo, cam = demos_[0], meta.camera
@@ -146,10 +158,25 @@ def bench_nerf(n_demos: int = 10, data=None, config: FieldConfig | None = None, 
                                         far=oracle_far(demo)))
             finally:
                 close()
+            if field.info.get("scan_views"):
+                t0 = time.perf_counter()
+                plain = fit_demo(demo, cam, meta.gripper_mask, config, device=device, quiet=quiet, scan=False)
+                plain_seconds.append(time.perf_counter() - t0)
+                plain_baked = bake(plain, demo.T_world_cam(cam)[plain.info["train_steps"]], cam.K, cam.height,
+                                   cam.width, meta.gripper_mask)
+                oracle, close = oracle_renderer(demo, cam)
+                try:
+                    plain_rows.append(audit_field(plain, demo, cam, meta.gripper_mask, seed=seed, oracle=oracle,
+                                                  baked=plain_baked, far=oracle_far(demo)))
+                finally:
+                    close()
             if not quiet:
                 import sys
 
-                print(json.dumps({**rows[-1], "fit_seconds": fit_seconds[-1]}), file=sys.stderr, flush=True)
+                line = {**rows[-1], "fit_seconds": fit_seconds[-1]}
+                if field.info.get("scan_views"):
+                    line["without_scan"] = {**plain_rows[-1], "fit_seconds": plain_seconds[-1]}
+                print(json.dumps(line), file=sys.stderr, flush=True)
             T = perturbed_cameras(demo, cam, demo.static_window(), np.random.default_rng(seed), 4, 0.2, 0.003)
             T = np.resize(T, (64, 4, 4))
             render(field, T[:2], cam.K, cam.height, cam.width)  # warm-up
@@ -166,18 +193,10 @@ def bench_nerf(n_demos: int = 10, data=None, config: FieldConfig | None = None, 
             "fit_seconds_median": statistics.median(fit_seconds),
             "fit_seconds": fit_seconds,
             "steps": config.steps,
-            "psnr_heldout_mean": _mean(rows, "psnr_heldout"),
-            "ssim_heldout_mean": _mean(rows, "ssim_heldout"),
-            "psnr_perturbed_mean": _mean(rows, "psnr_perturbed"),
-            "ssim_perturbed_mean": _mean(rows, "ssim_perturbed"),
-            "psnr_perturbed_near_mean": _mean(rows, "psnr_perturbed_near"),
-            "far_pixel_fraction_mean": _mean(rows, "far_pixel_fraction"),
-            "psnr_perturbed_observed_mean": _mean(rows, "psnr_perturbed_observed"),
-            "unobserved_fraction_mean": _mean(rows, "unobserved_fraction"),
-            "psnr_perturbed_splat_mean": _mean(rows, "psnr_perturbed_splat"),
-            "ssim_perturbed_splat_mean": _mean(rows, "ssim_perturbed_splat"),
-            "splat_hole_fraction_mean": _mean(rows, "splat_hole_fraction"),
+            **_audit_means(rows),
             "per_demo": rows,
+            **({"without_scan": {"demos": len(plain_rows), "fit_seconds_median": statistics.median(plain_seconds),
+                                 **_audit_means(plain_rows), "per_demo": plain_rows}} if plain_rows else {}),
             # The augmentation's renderer (spartn.nerf.splat; bake time separate), and volume rendering.
             "render_fps": statistics.median(fps_splat),
             "render_fps_volume": statistics.median(fps),

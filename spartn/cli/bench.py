@@ -42,13 +42,18 @@ def bench_nerf_cmd(
     threads: Annotated[int | None, typer.Option(help="torch threads (default: torch's choice).")] = None,
     device: Annotated[str | None, typer.Option(help="cpu, cuda … (default: CUDA if available).")] = None,
     seed: Annotated[int, typer.Option(help="Collection and training seed.")] = 0,
+    scan: Annotated[int, typer.Option(min=0, max=25, help="Collect the demos with K pre-demo scan views (paper §5.1) "
+                                      "and report each field with and without them (without --data).")] = 0,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ):
     """Fit time, held-out/perturbed PSNR+SSIM and batched render speed of demo fields."""
     from spartn.bench.nerf import bench_nerf
 
+    if scan and data is not None:
+        raise SpartnInputError("--scan collects the demos: drop --data (a dataset with scan views is benched with "
+                               "and without them as it is)")
     result = bench_nerf(demos, data=data, config=_nerf_config(iters, 4, seed), device=device, threads=threads,
-                        seed=seed, quiet=False)
+                        seed=seed, quiet=False, scan=scan)
     if as_json:
         typer.echo(json.dumps(result))
         return
@@ -145,6 +150,34 @@ def bench_policy_cmd(
     if "train_steps_per_s" in r:
         typer.echo(f"train: {r['train_steps_per_s']:.2f} steps/s at batch {r['train_batch']} "
                    f"({r['train_threads']} threads); loader {r['loader_samples_per_s']:.0f} samples/s")
+
+
+@bench_app.command("scan")
+def bench_scan_cmd(
+    ks: Annotated[str, typer.Option("--k", help="Scan sizes K to compare, e.g. 0,5,10,15,25.")] = "0,5,10,15,25",
+    demos: Annotated[int, typer.Option(min=1, help="Benchmark demos.")] = 6,
+    data: Annotated[Path | None, typer.Option(help="Simulator demos (default: collect --demos of them).")] = None,
+    seed: Annotated[int, typer.Option(help="Collection and perturbation seed.")] = 0,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+):
+    """Pre-demo scan coverage: the share of perturbed-view pixels no training view saw, per scan size K."""
+    from spartn.bench.scan import bench_scan
+    from spartn.sim.scan import MAX_SCAN
+
+    try:
+        k_list = [int(k) for k in ks.split(",")]
+    except ValueError:
+        raise SpartnInputError(f"--k {ks!r}: expected comma-separated integers, e.g. 0,5,10") from None
+    if any(not 0 <= k <= MAX_SCAN for k in k_list):
+        raise SpartnInputError(f"--k {ks!r}: each K must be 0-{MAX_SCAN}")
+    r = bench_scan(k_list, demos, data=data, seed=seed)
+    if as_json:
+        typer.echo(json.dumps(r))
+        return
+    for k in r["ks"]:
+        typer.echo(f"K={k}: {r['scan_views_mean'][k]:.1f} views, unobserved "
+                   f"{100 * r['unobserved_fraction_mean'][k]:.2f}% of perturbed-view pixels, "
+                   f"{r['scan_seconds_mean'][k]:.2f} s per demo")
 
 
 @bench_app.command("poses")

@@ -57,6 +57,8 @@ def info(
         ("success rate", rate),
         ("objects", f"{len(s['objects'])}: " + ", ".join(s["objects"][:8]) + (" ..." if len(s["objects"]) > 8 else "")),
     ]
+    if s["scan_views"]:
+        rows.append(("scan views", f"{s['scan_views']} (pre-demo scan, not samples)"))
     for key in ("synthesizer", "alpha", "beta", "n_aug", "seed"):
         if key in s["attrs"]:
             rows.append((key, str(s["attrs"][key])))

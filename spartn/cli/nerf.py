@@ -38,6 +38,8 @@ def fit_nerf(
     refit: Annotated[bool, typer.Option("--refit", help="Refit and save over fields in --out that were fitted on "
                                         "other inputs (default: refuse them).")] = False,
     quiet: Annotated[bool, typer.Option(help="No progress bars.")] = False,
+    scan: Annotated[bool, typer.Option("--scan/--no-scan", help="Also train on each demo's pre-demo scan views "
+                                       "(collect --scan K), where it has them.")] = True,
 ):
     """Fit one radiance field per demo (Alg. 1 line 4), cached per demo; or one field from a transforms.json."""
     config = _nerf_config(iters, holdout, seed)
@@ -62,7 +64,7 @@ def fit_nerf(
     step_list = parse_range(steps)
     try:
         paths = fit_many(dataset, parse_range(demos), out, config, workers=workers, ray_address=ray, quiet=quiet,
-                         device=device, steps=step_list, threads=threads, refit=refit)
+                         device=device, steps=step_list, threads=threads, refit=refit, scan=scan)
     except StaleArtefactError as err:
         raise SpartnInputError(f"{err}; use --refit or another --out") from None
     done = list(paths.actions.values())

@@ -65,6 +65,10 @@ def collect(
         "--keep-shards", help="Keep OUT.parts/ (one shard per episode) after the merge; by default it is removed. "
                               "A killed run resumes from them either way.")] = False,
     close: Annotated[str, typer.Option(help=CLOSE_HELP)] = "policy",
+    scan: Annotated[int, typer.Option(
+        min=0, help="Pre-demo scan (paper §5.1): K wrist views from a fixed pose set around the object before each "
+                    "demo (at most 25; unreachable poses are left out), stored in the demo's scan/ group. "
+                    "fit-nerf trains on them too (--no-scan leaves them out).")] = 0,
 ):
     """Collect scripted-expert grasping demonstrations in the bundled PyBullet benchmark (resumes per episode)."""
     from spartn.data import validate as validate_file
@@ -74,7 +78,7 @@ def collect(
     _close_or_fail(close)
     objs, cfg = _scene_or_fail(objects, close)
     try:
-        check_settings(cfg, expert, depth)
+        check_settings(cfg, expert, depth, scan)
     except ValueError as err:
         raise SpartnInputError(f"--{err}") from None
     window = parse_range(dart_steps)
@@ -82,7 +86,7 @@ def collect(
         raise SpartnInputError(f"--dart-steps {dart_steps!r}: expected one window FIRST-LAST, e.g. 5-13")
     path = run_collect(objs, episodes, seed, out, dart=dart, workers=workers,
                        image_size=image_size, depth=depth, quiet=quiet, expert=expert,
-                       keep_shards=keep_shards, close=close, dart_steps=(window[0], window[-1]))
+                       keep_shards=keep_shards, close=close, dart_steps=(window[0], window[-1]), scan=scan)
     s = validate_file(path)
     rate = "unknown" if s["success_rate"] is None else f"{100 * s['success_rate']:.1f}%"
     typer.echo(f"wrote {path}: {s['demos']} demos, {s['steps']} steps, expert success {rate}")

@@ -110,7 +110,24 @@ def _validate_demo(path, name: str, g: h5py.Group, mask_shape) -> dict:
         steps = _check_array(path, name, "rollout_step", g["rollout_step"], (n,), "iu")
         if n and steps.min() < 0:
             raise DatasetError(path, name, "rollout_step", "negative step index")
+    scan_views = 0
+    if "scan" in g:  # the pre-demo scan (paper §5.1): views with poses, no actions
+        scan = g["scan"]
+        if not isinstance(scan, h5py.Group):
+            raise DatasetError(path, name, "scan", "must be a group (images, eef_pos, eef_quat)")
+        images = _dataset(path, scan, "images", name, "scan/images")
+        if images.ndim != 4:
+            raise DatasetError(path, name, "scan/images", f"must be (S, {H}, {W}, 3) uint8, got {images.shape}")
+        scan_views = images.shape[0]
+        _check_array(path, name, "scan/images", images, (scan_views, H, W, 3), "u")
+        _check_array(path, name, "scan/eef_pos", _dataset(path, scan, "eef_pos", name, "scan/eef_pos"),
+                     (scan_views, 3), "f")
+        q = _check_array(path, name, "scan/eef_quat", _dataset(path, scan, "eef_quat", name, "scan/eef_quat"),
+                         (scan_views, 4), "f")
+        if scan_views and np.any(np.abs(np.linalg.norm(q, axis=1) - 1.0) > QUAT_TOLERANCE):
+            raise DatasetError(path, name, "scan/eef_quat", "not unit norm")
     return {
+        "scan_views": scan_views,
         "steps": n,
         "height": H,
         "width": W,
@@ -134,7 +151,7 @@ def validate(path, kind: str | None = None) -> dict:
 
     Returns:
         ``{"path", "demos", "steps", "height", "width", "success_rate" (None if unknown), "objects",
-        "augmented", "attrs"}``.
+        "augmented", "scan_views" (pre-demo scan views over all demos), "attrs"}``.
     Raises:
         DatasetError: the first broken rule, as ``FILE: demo_i: field: reason``.
     """
@@ -220,5 +237,6 @@ def _validate_file(path: Path, f: h5py.File) -> dict:
         "success_rate": (sum(flags) / len(flags)) if flags else None,
         "objects": objects,
         "augmented": augmented[0],
+        "scan_views": sum(s["scan_views"] for s in summaries),
         "attrs": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in data.attrs.items()},
     }

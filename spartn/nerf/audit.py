@@ -13,7 +13,8 @@ that use it, live in :mod:`spartn.bench.nerf`.
 A perturbed view also shows surfaces that no training view saw (rotated in past the image border, or hidden by
 the gripper in every training view). No field can know them, so the audit splits the score: with the oracle's
 depth, :func:`observed_pixels` finds the pixels whose surface point some training view saw, unmasked and
-unoccluded, and ``psnr_perturbed_observed`` scores only those (``unobserved_fraction`` is the rest).
+unoccluded, and ``psnr_perturbed_observed`` scores only those (``unobserved_fraction`` is the rest). The pre-demo
+scan views a field trained on (``info["scan_views"]``) count as training views.
 """
 
 from __future__ import annotations
@@ -102,6 +103,10 @@ def audit_field(field: Field, demo, camera, gripper_mask, alpha: float = 0.2, be
         out["ssim_perturbed"] = ssim(r, o, gripper_mask)
         M = np.asarray(gripper_mask, bool)
         T_train = demo.T_world_cam(camera)[train]
+        scan = field.info.get("scan_views") or []
+        if scan:  # the pre-demo scan views the field trained on see scene too
+            T_train = np.concatenate([np.asarray(demo.scan["T_world_ee"])[scan] @ camera.T_ee_cam, T_train])
+        out["scan_views"] = len(scan)
         seen = observed_pixels(T, o_depth, T_train, oracle(T_train)[1], camera.K, M)
         unseen = M[None] | ~seen
         out["psnr_perturbed_observed"] = psnr(r, o, unseen) if not unseen.all() else None

@@ -46,16 +46,18 @@ def camera_rays(T_nerf_cam: np.ndarray, K: np.ndarray, H: int, W: int) -> tuple[
 
 
 def inner_box(T_nerf_cam: np.ndarray, K: np.ndarray, H: int, W: int,
-              inner_depth: float) -> tuple[np.ndarray, np.ndarray]:
+              inner_depth: float, frusta=None) -> tuple[np.ndarray, np.ndarray]:
     """Centre (3,) and half-extent (3,) of the box holding the training cameras and their frusta to ``inner_depth``.
 
     The frustum corners and centre ray at depth ``inner_depth`` (plus the camera centres) are enclosed; the
-    half-extent is floored at 5 cm so a degenerate trajectory still gets a box.
+    half-extent is floored at 5 cm so a degenerate trajectory still gets a box. ``frusta`` (N,) bool picks the
+    cameras whose frusta count (default all); the others add only their centres (rays must start inside the box).
     """
     T = np.asarray(T_nerf_cam, dtype=np.float64).reshape(-1, 4, 4)
     corners = np.array([[0, 0], [W, 0], [0, H], [W, H], [W / 2, H / 2]], dtype=np.float64)
     d_cam = np.column_stack([corners, np.ones(len(corners))]) @ np.linalg.inv(K).T  # (5, 3), z = 1
-    pts = T[:, None, :3, 3] + inner_depth * np.einsum("bij,pj->bpi", T[:, :3, :3], d_cam)
+    F = T if frusta is None else T[np.asarray(frusta, bool)]
+    pts = F[:, None, :3, 3] + inner_depth * np.einsum("bij,pj->bpi", F[:, :3, :3], d_cam)
     pts = np.concatenate([pts.reshape(-1, 3), T[:, :3, 3]], axis=0)
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     return (lo + hi) / 2, np.maximum((hi - lo) / 2, 0.05)

@@ -130,7 +130,7 @@ def _optimizer(field: Field, config: FieldConfig, lr_scale: float) -> torch.opti
 
 
 def fit(images, T_nerf_cam, K, mask=None, config: FieldConfig | None = None, device=None, quiet: bool = False,
-        progress_desc: str = "nerf") -> Field:
+        progress_desc: str = "nerf", box_frusta=None) -> Field:
     """Train a field on posed views (Alg. 1 line 4).
 
     Args:
@@ -141,6 +141,9 @@ def fit(images, T_nerf_cam, K, mask=None, config: FieldConfig | None = None, dev
             (e.g. a transforms.json whose frames have different masks); None keeps every pixel.
         config: :class:`FieldConfig` (default values if None).
         device: None → CUDA if available else CPU.
+        box_frusta: (N,) bool, the views whose frusta size the inner box (default all; the others add their camera
+            centres only): a demo's pre-demo scan views look in from farther away, and a box grown to their frusta
+            would spend the grid's cells where no perturbed view of the demo looks.
     Returns:
         the trained :class:`Field` (grids rounded to the float16 precision its file stores);
         ``field.info`` holds ``fit_seconds``, ``steps`` and the final training PSNR.
@@ -161,7 +164,7 @@ def fit(images, T_nerf_cam, K, mask=None, config: FieldConfig | None = None, dev
     torch.manual_seed(config.seed)
     gen = torch.Generator(device=dev).manual_seed(config.seed)
 
-    centre, half = inner_box(T_nerf_cam, K, H, W, config.inner_depth)
+    centre, half = inner_box(T_nerf_cam, K, H, W, config.inner_depth, box_frusta)
     field = Field(config, centre, half, _resolution_at(config, 0), device=dev)
     field.input_hash = input_hash(images, T_nerf_cam, K, mask, config, dev)
     o_np, d_np, c_np = training_rays(images, T_nerf_cam, K, mask)

@@ -87,15 +87,22 @@ def code_fingerprint(robosuite: bool = False) -> str:
 
 
 def run_expert_episode(scene, expert, obj: ObjectSpec, scene_seed: int, dart_rng: np.random.Generator | None,
-                       depth: bool = False, name: str = "demo_0", dart_steps: tuple[int, int] = DART_STEPS) -> Demo:
+                       depth: bool = False, name: str = "demo_0", dart_steps: tuple[int, int] = DART_STEPS,
+                       scan: int = 0) -> Demo:
     """One expert demonstration (optionally DART-noised at the inclusive step window ``dart_steps``) as a
     :class:`spartn.data.Demo`.
 
     Returns arrays over N steps: images (N, H, W, 3), ``T_world_ee`` (N, 4, 4), actions (N, 7) = the expert's
-    normalised command at each visited state, gripper_qpos (N, 2), rewards/dones, optional depth (N, H, W).
+    normalised command at each visited state, gripper_qpos (N, 2), rewards/dones, optional depth (N, H, W), and
+    with ``scan`` > 0 the pre-demo scan views (:func:`spartn.sim.scan.scan_views`; they change nothing else).
     """
     reset_scene(scene, obj, scene_seed)
     expert.reset()
+    scan_group = None
+    if scan:
+        from spartn.sim.scan import scan_views
+
+        scan_group = scan_views(scene, scan)
     images, poses, actions, qpos, depths, noisy = [], [], [], [], [], []
     done = False
     while not done:
@@ -136,6 +143,7 @@ def run_expert_episode(scene, expert, obj: ObjectSpec, scene_seed: int, dart_rng
         object=obj.name,
         success=bool(scene.success),
         attrs={"scene": scene.scene_attrs(), "dart_steps": np.flatnonzero(noisy).tolist()},
+        scan=scan_group,
     )
 
 
@@ -153,11 +161,11 @@ def _worker_init(config_dict: dict, expert: str, meta: DatasetMeta, out: str, ke
 
 def _worker_episode(job: tuple) -> tuple[int, bool]:
     """Run episode ``i`` of the job and write it to its shard; returns (i, success)."""
-    i, obj_dict, seed, dart, depth, dart_steps = job
+    i, obj_dict, seed, dart, depth, dart_steps, scan = job
     scene_seed, dart_seed = episode_seeds(seed, i)
     rng = np.random.default_rng(dart_seed) if dart else None
     demo = run_expert_episode(_WORKER["scene"], _WORKER["expert"], ObjectSpec.from_dict(obj_dict), scene_seed,
-                              rng, depth=depth, name=f"demo_{i}", dart_steps=dart_steps)
+                              rng, depth=depth, name=f"demo_{i}", dart_steps=dart_steps, scan=scan)
     success = bool(demo.success)
     write_shard(shard_path(_WORKER["out"], demo.name), demo, _WORKER["meta"], _WORKER["digest"],
                 {"success": success})
@@ -190,7 +198,8 @@ def _episodes(jobs: list[tuple], init_args: tuple, workers: int) -> Iterator[tup
 
 
 def collection_digest(objs: list[ObjectSpec], seed: int, dart: bool, depth: bool, config: dict,
-                      expert: str, robosuite: bool = False, dart_steps: tuple[int, int] = DART_STEPS) -> str:
+                      expert: str, robosuite: bool = False, dart_steps: tuple[int, int] = DART_STEPS,
+                      scan: int = 0) -> str:
     """Identity of a collection's episodes: everything that fixes episode ``i`` except ``i`` (so a run with
     more ``--episodes`` reuses the first ones), the object files' sizes and mtimes, the code version and the
     simulator's sources (:func:`code_fingerprint`: before it was here, a finished file or shard made by other
@@ -207,13 +216,16 @@ def collection_digest(objs: list[ObjectSpec], seed: int, dart: bool, depth: bool
            "sim_code": code_fingerprint(robosuite)}
     if dart and tuple(dart_steps) != DART_STEPS:  # the default window keys as before the option existed
         key["dart_steps"] = list(dart_steps)
+    if scan:  # likewise: collections without a scan key as before
+        key["scan"] = int(scan)
     return digest(key)
 
 
-def check_settings(config, expert: str, depth: bool) -> None:
-    """Raise ``ValueError`` (``"expert …"``, ``"depth: …"``: the option it names first) when ``expert`` or ``depth``
-    do not fit the simulator of the scene ``config``."""
+def check_settings(config, expert: str, depth: bool, scan: int = 0) -> None:
+    """Raise ``ValueError`` (``"expert …"``, ``"depth: …"``, ``"scan: …"``: the option it names first) when
+    ``expert``, ``depth`` or ``scan`` do not fit the simulator of the scene ``config``."""
     from spartn.sim.expert import EXPERTS
+    from spartn.sim.scan import MAX_SCAN
 
     robosuite = is_robosuite(config)
     if robosuite and expert not in ("deadline", ROBOSUITE_EXPERT):
@@ -222,11 +234,16 @@ def check_settings(config, expert: str, depth: bool) -> None:
         raise ValueError(f"expert {expert!r}: choose one of {', '.join(EXPERTS)}")
     if robosuite and depth:
         raise ValueError("depth: robosuite collections store RGB only")
+    if robosuite and scan:
+        raise ValueError("scan: robosuite collections have no pre-demo scan")
+    if not 0 <= int(scan) <= MAX_SCAN:
+        raise ValueError(f"scan: need 0 <= K <= {MAX_SCAN} views, got {scan}")
 
 
 def collect(objects, episodes: int, seed: int, out, dart: bool = False, workers: int = 1, image_size: int = 96,
             depth: bool = False, quiet: bool = False, config=None, expert: str = "deadline",
-            keep_shards: bool = False, close: str = "policy", dart_steps: tuple[int, int] | None = None) -> Path:
+            keep_shards: bool = False, close: str = "policy", dart_steps: tuple[int, int] | None = None,
+            scan: int = 0) -> Path:
     """Collect ``episodes`` expert demonstrations into a DESIGN §3 file at ``out`` (atomic write), resumably.
 
     Every episode is written to ``<out>.parts/demo_<i>.hdf5`` when it ends; a run with the same settings reuses
@@ -249,6 +266,8 @@ def collect(objects, episodes: int, seed: int, out, dart: bool = False, workers:
         close: who closes the gripper, ``"policy"`` or ``"env"`` (:attr:`SceneConfig.close`; without ``config``).
         dart_steps: DART's inclusive step window ``(first, last)``; None: :data:`DART_STEPS` (5–13, GA-DDPG's).
             A robosuite Lift demo closes at about step 7, so its noise belongs earlier.
+        scan: pre-demo scan views per demo (paper §5.1, :mod:`spartn.sim.scan`; 0 = none, at most
+            :data:`spartn.sim.scan.MAX_SCAN`), stored as the demo's ``scan`` group: no actions, no samples.
     Returns:
         the output path.
     """
@@ -258,7 +277,7 @@ def collect(objects, episodes: int, seed: int, out, dart: bool = False, workers:
         else resolve_objects(objects)
     cfg = config or scene_config(objs, image_size, image_size, close)
     robosuite = is_robosuite(cfg)
-    check_settings(cfg, expert, depth)
+    check_settings(cfg, expert, depth, scan)
     expert = expert_name(cfg, expert)
     window = DART_STEPS if dart_steps is None else (int(dart_steps[0]), int(dart_steps[1]))
     if not 0 <= window[0] <= window[1]:
@@ -275,10 +294,11 @@ def collect(objects, episodes: int, seed: int, out, dart: bool = False, workers:
         action_scale=np.asarray(cfg.action_scale, dtype=np.float64),
         env_args={**env_args, "objects": spec, "dart": dart, "seed": int(seed), "expert": expert,
                   **({"dart_steps": list(window)} if dart else {})},
-        attrs={"collector": "expert", "expert": expert, "dart": bool(dart), "seed": int(seed)},
+        attrs={"collector": "expert", "expert": expert, "dart": bool(dart), "seed": int(seed),
+               **({"scan": int(scan)} if scan else {})},
     )
     out = Path(out)
-    key = collection_digest(objs, seed, dart, depth, cfg.to_dict(), expert, robosuite, window)
+    key = collection_digest(objs, seed, dart, depth, cfg.to_dict(), expert, robosuite, window, scan)
     meta.attrs["collection_hash"] = key
     if _already_collected(out, key, episodes):  # the same command again after it completed: nothing to do
         if not keep_shards:
@@ -288,7 +308,7 @@ def collect(objects, episodes: int, seed: int, out, dart: bool = False, workers:
     prepare_shards(out)
     finished = {i: done_shard_stats(shard_path(out, f"demo_{i}"), key) for i in range(episodes)}
     successes = sum(bool(s["success"]) for s in finished.values() if s is not None)
-    jobs = [(i, chosen[i].to_dict(), int(seed), bool(dart), bool(depth), window)
+    jobs = [(i, chosen[i].to_dict(), int(seed), bool(dart), bool(depth), window, int(scan))
             for i, s in finished.items() if s is None]
     with progress_bar(quiet) as bar:
         task = bar.add_task(f"collect ({successes} ok)", total=episodes, completed=episodes - len(jobs))

@@ -41,6 +41,8 @@ def test_bad_object_set_is_an_input_error(tmp_path):
     (["collect", "--objects", "robosuite:Lift", "--depth"], "RGB only"),
     (["collect", "--objects", "duck", "--dart", "--dart-steps", "9-3"], "one window FIRST-LAST"),
     (["collect", "--objects", "duck", "--dart", "--dart-steps", "1,4"], "one window FIRST-LAST"),
+    (["collect", "--objects", "duck", "--scan", "26"], "--scan: need 0 <= K <= 25 views, got 26"),
+    (["collect", "--objects", "robosuite:Lift", "--scan", "3"], "--scan: robosuite collections have no pre-demo"),
 ])
 def test_robosuite_and_dart_window_input_errors(tmp_path, args, message):
     """Refused before a scene is built (none of these needs robosuite installed), and nothing is written."""
