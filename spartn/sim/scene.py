@@ -55,6 +55,11 @@ LIFT_TEST_RADIUS = 0.06
 #: Table top at z = 0; the floor 25 cm below it (never coplanar, so TinyRenderer cannot z-fight them), so views
 #: past the table edge see textured floor rather than the renderer's white void.
 TABLE_TOP_Z = 0.0
+#: The table is solid (:meth:`GraspScene._move_on_solid_table`): a move that would put the arm more than
+#: TABLE_TOLERANCE into it is raised to TABLE_CLEARANCE above it, in at most TABLE_PUSH_ITERATIONS IK solves.
+TABLE_TOLERANCE = 0.001
+TABLE_CLEARANCE = 0.001
+TABLE_PUSH_ITERATIONS = 3
 TABLE_SIZE = (1.4, 1.4, 0.05)
 TABLE_CENTER_XY = (0.45, 0.0)
 FLOOR_Z = -0.25
@@ -426,7 +431,7 @@ class GraspScene:
             self._grasp_and_lift()
             self._done = True
             return True
-        self.set_ee_pose(self.ee_pose() @ np.asarray(T_ee_eedes, dtype=np.float64))
+        self._move_on_solid_table(self.ee_pose() @ np.asarray(T_ee_eedes, dtype=np.float64))
         self._react_to_contact()
         last = self._steps >= self.config.max_steps
         if self.config.close == "env" and self.closable():
@@ -697,6 +702,26 @@ class GraspScene:
 
     def _joints(self) -> np.ndarray:
         return np.array([pb.getJointState(self._robot, j, physicsClientId=self._sim)[0] for j in PANDA_ARM_JOINTS])
+
+    def _move_on_solid_table(self, T_world_target: np.ndarray) -> None:
+        """Move the hand to ``T_world_target``, except through the table: where the arm would overlap it, the
+        target is raised by the overlap (vertically, orientation kept), as a position-controlled arm pressing on a
+        table is held at its surface. Before 2026-12-18 the IK teleport let the hand pass through the table top,
+        and a policy that came down too steeply flew on underneath it (half of the BC rollouts of one
+        depth-close run), seeing views no demonstration has; GA-DDPG's arm, with physics, stops on the table."""
+        T = np.array(T_world_target, dtype=np.float64)
+        self.set_ee_pose(T)
+        for _ in range(TABLE_PUSH_ITERATIONS):
+            depth = self.table_overlap()
+            if depth <= TABLE_TOLERANCE:
+                return
+            T[2, 3] += depth + TABLE_CLEARANCE
+            self.set_ee_pose(T)
+
+    def table_overlap(self) -> float:
+        """How deep (metres, ≥ 0) any link of the arm or hand reaches into the table at the current joints."""
+        points = pb.getClosestPoints(self._robot, self._table, 0.0, physicsClientId=self._sim)
+        return max((-float(p[8]) for p in points), default=0.0)
 
     def _react_to_contact(self) -> None:
         """If the teleported hand overlaps the object, let physics push it out (a few substeps only)."""

@@ -224,3 +224,26 @@ def test_resets_do_not_leak_memory(scene, duck):
         scene.reset(duck, i)
     grown_mb = (proc.memory_info().rss - before) / 2**20
     assert grown_mb < 30, f"15 resets grew RSS by {grown_mb:.0f} MB"
+
+
+def test_the_table_is_solid_to_the_hand(scene, duck):
+    """A policy that drives the hand down into the table is held on its surface (and slides along it); before
+    2026-12-18 the IK teleport let it pass through, and rollouts flew on underneath the table."""
+    from spartn.geometry import make_pose
+    from spartn.sim.scene import TABLE_TOLERANCE
+
+    scene.reset(duck, 1)
+    x0 = scene.ee_pose()[0, 3]
+    lowest = []
+    for _ in range(14):  # 3 cm down and 1 cm forward (world) per step: into the table from step 9 on
+        T = scene.ee_pose()
+        scene.apply(make_pose(np.eye(3), T[:3, :3].T @ np.array([0.01, 0.0, -0.03])), -1.0)
+        assert scene.table_overlap() <= TABLE_TOLERANCE
+        lowest.append(scene.ee_pose()[2, 3])
+    assert lowest[-1] == pytest.approx(lowest[-2], abs=2e-3) and lowest[-1] > 0.0  # resting on the top
+    assert scene.ee_pose()[0, 3] - x0 == pytest.approx(0.14, abs=0.01)  # the forward part of each move is kept
+    # Moves clear of the table go exactly where they are sent.
+    scene.reset(duck, 1)
+    target = scene.ee_pose() @ make_pose(np.eye(3), np.array([0.0, 0.02, 0.01]))
+    scene.apply(np.linalg.inv(scene.ee_pose()) @ target, -1.0)
+    np.testing.assert_allclose(scene.ee_pose()[:3, 3], target[:3, 3], atol=2e-3)
