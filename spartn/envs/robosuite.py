@@ -31,6 +31,7 @@ is built, so the pure functions here import without it.
 
 from __future__ import annotations
 
+import logging
 import os
 from dataclasses import asdict, dataclass, field
 
@@ -170,6 +171,37 @@ def preload_triton() -> None:
         pass
 
 
+#: robosuite's logger. Its import and every ``robosuite.make`` log a dozen warnings that do not concern the Panda
+#: tasks here (a missing private macro file, mink, robosuite_models, controller parts the Panda lacks: torso, head,
+#: legs, base, left), several times a scene. ``SPARTN_ROBOSUITE_LOG=1`` shows them.
+ROBOSUITE_LOGGER = "robosuite_logs"
+
+
+class _ErrorsOnly(logging.Filter):
+    def filter(self, record: logging.LogRecord) -> bool:
+        return record.levelno >= logging.ERROR
+
+
+def import_robosuite():
+    """``import robosuite`` with its warnings (:data:`ROBOSUITE_LOGGER`) and its import-time prints (gym) kept
+    quiet; errors still show. ``SPARTN_ROBOSUITE_LOG=1`` leaves robosuite's output alone."""
+    import contextlib
+    import io
+
+    if os.environ.get("SPARTN_ROBOSUITE_LOG") == "1":
+        import robosuite
+
+        return robosuite
+    logger = logging.getLogger(ROBOSUITE_LOGGER)
+    if not any(isinstance(f, _ErrorsOnly) for f in logger.filters):
+        logger.addFilter(_ErrorsOnly())
+    with contextlib.redirect_stdout(io.StringIO()):
+        import robosuite
+        import robosuite.controllers
+        import robosuite.wrappers  # noqa: F401  (prints about gym when robosuite.make first loads it)
+    return robosuite
+
+
 # ---------------------------------------------------------------------------------------------- the scene
 class RobosuiteScene:
     """One robosuite task (``Lift`` or ``PickPlaceCan``, Panda) with :class:`~spartn.sim.scene.GraspScene`'s
@@ -187,7 +219,7 @@ class RobosuiteScene:
             raise ValueError(f"unknown robosuite task {self.config.task!r}: {' | '.join(TASKS)}")
         default_egl()
         preload_triton()
-        import robosuite
+        robosuite = import_robosuite()
         from robosuite.controllers import load_composite_controller_config
 
         controller = load_composite_controller_config(controller="BASIC", robot="Panda")

@@ -140,3 +140,18 @@ def test_torch_s_compiler_imports_after_a_robosuite_render():
             "print('alive')\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0 and "alive" in proc.stdout, proc.stderr[-2000:]
+
+
+def test_robosuite_warnings_stay_quiet_and_errors_do_not(caplog):
+    """robosuite logs a dozen warnings per scene that do not concern these tasks (controller parts the Panda
+    lacks, optional packages); they are filtered unless SPARTN_ROBOSUITE_LOG=1. Errors are never filtered."""
+    import logging
+
+    from spartn.envs.robosuite import ROBOSUITE_LOGGER
+
+    with caplog.at_level(logging.DEBUG, logger=ROBOSUITE_LOGGER):
+        with RobosuiteScene(RobosuiteConfig(task="Lift", height=32, width=32)):
+            pass
+        assert not [r for r in caplog.records if r.name == ROBOSUITE_LOGGER]
+        logging.getLogger(ROBOSUITE_LOGGER).error("a real problem")
+        assert [r.getMessage() for r in caplog.records if r.name == ROBOSUITE_LOGGER] == ["a real problem"]
