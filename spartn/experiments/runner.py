@@ -335,7 +335,7 @@ def run_experiment(
             quiet=quiet,
             expert=str(col.get("expert", "deadline")),
             close=str(col.get("close", "policy")),
-            scan=int(col.get("scan", 0)),  # the demos that get fields; DART demos never do
+            **({"scan": int(col["scan"])} if col.get("scan") else {}),  # the demos that get fields; DART never
         )
         if need_dart:
             collect(
@@ -378,7 +378,8 @@ def run_experiment(
         # refit: this stage's key already says the run's demos changed; its old fields are its own to replace.
         fields = nerf.fit_many(
             demos_path, None, nerf_dir, config=cfg, workers=workers, ray_address=ray_address, quiet=quiet, refit=True,
-            device=nerf_device, resources=resources["nerf"], scan=bool(nerf_cfg.get("scan", True)),
+            device=nerf_device, resources=resources["nerf"],
+            **({"scan": bool(nerf_cfg["scan"])} if "scan" in nerf_cfg else {}),  # only if set
         )
         return cache.mark(nerf_dir, key, {"nerfs_fitted": len(fields)})
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import pytest
 
@@ -268,6 +269,37 @@ def test_other_simulator_code_recollects_and_only_changed_demos_rerun_the_rest(t
     monkeypatch.setattr(spartn.sim.collect, "collect", other_demos)
     monkeypatch.setattr(spartn.sim.collect, "code_fingerprint", lambda robosuite=False: "third-code")
     assert rerun() == collects | downstream
+
+
+def test_the_scan_reaches_the_expert_demos_only_and_the_fields_and_reruns_from_collect(tmp_path, monkeypatch):
+    """``collect.scan=K`` scans before each expert demo (not the DART ones) and ``nerf.scan`` reaches the fits;
+    unset, neither is passed (earlier runs keep their keys)."""
+    import spartn.nerf
+    import spartn.sim.collect
+
+    calls: list = []
+    _fake_stages(monkeypatch, calls)
+    seen = {"collect": [], "nerf": []}
+    fake_collect, fake_fit = spartn.sim.collect.collect, spartn.nerf.fit_many
+
+    def collect(*a, scan=None, **kw):
+        seen["collect"].append((os.path.basename(kw["out"]), scan))
+        return fake_collect(*a, **kw)
+
+    def fit_many(*a, scan=None, **kw):
+        seen["nerf"].append(scan)
+        return fake_fit(*a, **kw)
+
+    monkeypatch.setattr(spartn.sim.collect, "collect", collect)
+    monkeypatch.setattr(spartn.nerf, "fit_many", fit_many)
+    base = ["collect.dart_episodes=1", "methods.run=['bc','dart','spartn']", "experiment.workers=1"]
+    run_experiment("quick", tmp_path / "run", overrides=base, quiet=True)
+    assert seen == {"collect": [("demos.hdf5", None), ("dart.hdf5", None)], "nerf": [None]}
+    calls.clear()
+    seen = {"collect": [], "nerf": []}
+    run_experiment("quick", tmp_path / "run", overrides=base + ["collect.scan=5", "nerf.scan=false"], quiet=True)
+    assert seen == {"collect": [("demos.hdf5", 5), ("dart.hdf5", None)], "nerf": [False]}
+    assert {c[0] for c in calls} >= {"collect", "nerf", "train", "eval"}
 
 
 def test_the_close_mode_reaches_collect_and_eval_and_keys_only_runs_that_set_it(tmp_path, monkeypatch):

@@ -127,7 +127,7 @@ def test_the_device_kind_keys_a_field_and_the_cpu_keys_as_before(tmp_path):
     (demo,), meta = load_demos(data, ["demo_0"])
     header = read_field_header(fields["demo_0"])
     assert header["info"]["device"] == "cpu"
-    images, T, _, _ = demo_training_views(demo, meta.camera, FieldConfig.from_dict(header["config"]))
+    images, T, _, _, _ = demo_training_views(demo, meta.camera, FieldConfig.from_dict(header["config"]))
     cfg = FieldConfig.from_dict(header["config"])
     cpu_hash = input_hash(images, T, meta.camera.K, meta.gripper_mask, cfg)
     assert cpu_hash == header["input_hash"] == input_hash(images, T, meta.camera.K, meta.gripper_mask, cfg, "cpu")
