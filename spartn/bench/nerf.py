@@ -139,6 +139,16 @@ def bench_nerf(n_demos: int = 10, data=None, config: FieldConfig | None = None, 
         names = demo_names(data)[:n_demos]
         from spartn.nerf.splat import bake, render_splat
 
+        def audited(field, demo, cam, mask):
+            """(the audit row of a fitted field, its point bake)."""
+            baked = bake(field, demo.T_world_cam(cam)[field.info["train_steps"]], cam.K, cam.height, cam.width, mask)
+            oracle, close = oracle_renderer(demo, cam)
+            try:
+                return audit_field(field, demo, cam, mask, seed=seed, oracle=oracle, baked=baked,
+                                   far=oracle_far(demo)), baked
+            finally:
+                close()
+
         fit_seconds, steps_done, rows, fps, fps_splat, bake_seconds = [], [], [], [], [], []
         plain_rows, plain_seconds = [], []
         for name in names:
@@ -149,27 +159,14 @@ def bench_nerf(n_demos: int = 10, data=None, config: FieldConfig | None = None, 
             fit_seconds.append(time.perf_counter() - t0)
             steps_done.append(field.info["steps"])
             field.save(field_path(work, name))
-            baked = bake(field, demo.T_world_cam(cam)[field.info["train_steps"]], cam.K, cam.height, cam.width,
-                         meta.gripper_mask)
+            row, baked = audited(field, demo, cam, meta.gripper_mask)
+            rows.append(row)
             bake_seconds.append(baked.seconds)
-            oracle, close = oracle_renderer(demo, cam)
-            try:
-                rows.append(audit_field(field, demo, cam, meta.gripper_mask, seed=seed, oracle=oracle, baked=baked,
-                                        far=oracle_far(demo)))
-            finally:
-                close()
             if field.info.get("scan_views"):
                 t0 = time.perf_counter()
                 plain = fit_demo(demo, cam, meta.gripper_mask, config, device=device, quiet=quiet, scan=False)
                 plain_seconds.append(time.perf_counter() - t0)
-                plain_baked = bake(plain, demo.T_world_cam(cam)[plain.info["train_steps"]], cam.K, cam.height,
-                                   cam.width, meta.gripper_mask)
-                oracle, close = oracle_renderer(demo, cam)
-                try:
-                    plain_rows.append(audit_field(plain, demo, cam, meta.gripper_mask, seed=seed, oracle=oracle,
-                                                  baked=plain_baked, far=oracle_far(demo)))
-                finally:
-                    close()
+                plain_rows.append(audited(plain, demo, cam, meta.gripper_mask)[0])
             if not quiet:
                 import sys
 

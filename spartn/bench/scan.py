@@ -10,7 +10,6 @@ the simulator took to make them (on a robot: K moves to a pose and back).
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -27,8 +26,8 @@ def bench_scan(ks=(0, 5, 10, 15, 25), n_demos: int = 6, data=None, seed: int = 0
     import tempfile
 
     from spartn.data import demo_names, load_demos
+    from spartn.sim.benchmarks import scene_from_attrs
     from spartn.sim.scan import scan_views
-    from spartn.sim.scene import GraspScene, SceneConfig
 
     ks = sorted({int(k) for k in ks})
     tmpdir = tempfile.TemporaryDirectory(prefix="spartn-bench-scan-") if workdir is None else None
@@ -42,11 +41,9 @@ def bench_scan(ks=(0, 5, 10, 15, 25), n_demos: int = 6, data=None, seed: int = 0
         for name in demo_names(data)[:n_demos]:
             (demo,), meta = load_demos(data, [name], check=False)
             cam, M = meta.camera, np.asarray(meta.gripper_mask, bool)
-            attrs = demo.attrs.get("scene")
-            attrs = json.loads(attrs) if isinstance(attrs, str) else attrs
-            if not attrs:
+            if not demo.attrs.get("scene"):
                 raise ValueError(f"{data}: {name}: no scene attribute (a simulator demo is needed)")
-            scene = GraspScene.from_scene_attrs(attrs, SceneConfig.from_dict(attrs.get("config")))
+            scene = scene_from_attrs(demo.attrs["scene"])
             try:
                 train = demo.static_window()
                 rng = np.random.default_rng(np.random.SeedSequence([seed, int(name.rsplit("_", 1)[1])]))

@@ -162,14 +162,14 @@ def bench_scan_cmd(
 ):
     """Pre-demo scan coverage: the share of perturbed-view pixels no training view saw, per scan size K."""
     from spartn.bench.scan import bench_scan
-    from spartn.sim.scan import MAX_SCAN
+    from spartn.sim.scan import check_scan_size
 
+    k_list = parse_range(ks) or []
     try:
-        k_list = [int(k) for k in ks.split(",")]
-    except ValueError:
-        raise SpartnInputError(f"--k {ks!r}: expected comma-separated integers, e.g. 0,5,10") from None
-    if any(not 0 <= k <= MAX_SCAN for k in k_list):
-        raise SpartnInputError(f"--k {ks!r}: each K must be 0-{MAX_SCAN}")
+        for k in k_list:
+            check_scan_size(k)
+    except ValueError as err:
+        raise SpartnInputError(f"--k {ks!r}: {err}") from None
     r = bench_scan(k_list, demos, data=data, seed=seed)
     if as_json:
         typer.echo(json.dumps(r))

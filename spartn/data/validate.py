@@ -45,6 +45,14 @@ def _check_array(path, demo, fieldname, ds, shape, kinds: str, finite: bool = Tr
     return values
 
 
+def _check_unit_quats(path, demo, fieldname, quat: np.ndarray, row: str) -> None:
+    """Every quaternion of ``quat`` (N, 4) has unit norm (within :data:`QUAT_TOLERANCE`); ``row`` names a row."""
+    norms = np.linalg.norm(quat, axis=1)
+    if np.any(np.abs(norms - 1.0) > QUAT_TOLERANCE):
+        bad = int(np.argmax(np.abs(norms - 1.0)))
+        raise DatasetError(path, demo, fieldname, f"not unit norm at {row} {bad} (|q|={norms[bad]:.4f})")
+
+
 def _validate_demo(path, name: str, g: h5py.Group, mask_shape) -> dict:
     if "num_samples" not in g.attrs:
         raise DatasetError(path, name, "attrs/num_samples", "missing")
@@ -84,10 +92,7 @@ def _validate_demo(path, name: str, g: h5py.Group, mask_shape) -> dict:
     quat = _check_array(
         path, name, f"obs/{EEF_QUAT_KEY}", _dataset(path, obs, EEF_QUAT_KEY, name, f"obs/{EEF_QUAT_KEY}"), (n, 4), "f"
     )
-    norms = np.linalg.norm(quat, axis=1)
-    if np.any(np.abs(norms - 1.0) > QUAT_TOLERANCE):
-        bad = int(np.argmax(np.abs(norms - 1.0)))
-        raise DatasetError(path, name, f"obs/{EEF_QUAT_KEY}", f"not unit norm at step {bad} (|q|={norms[bad]:.4f})")
+    _check_unit_quats(path, name, f"obs/{EEF_QUAT_KEY}", quat, "step")
     _check_array(
         path,
         name,
@@ -116,16 +121,12 @@ def _validate_demo(path, name: str, g: h5py.Group, mask_shape) -> dict:
         if not isinstance(scan, h5py.Group):
             raise DatasetError(path, name, "scan", "must be a group (images, eef_pos, eef_quat)")
         images = _dataset(path, scan, "images", name, "scan/images")
-        if images.ndim != 4:
-            raise DatasetError(path, name, "scan/images", f"must be (S, {H}, {W}, 3) uint8, got {images.shape}")
-        scan_views = images.shape[0]
-        _check_array(path, name, "scan/images", images, (scan_views, H, W, 3), "u")
+        scan_views = len(_check_array(path, name, "scan/images", images, (None, H, W, 3), "u"))
         _check_array(path, name, "scan/eef_pos", _dataset(path, scan, "eef_pos", name, "scan/eef_pos"),
                      (scan_views, 3), "f")
         q = _check_array(path, name, "scan/eef_quat", _dataset(path, scan, "eef_quat", name, "scan/eef_quat"),
                          (scan_views, 4), "f")
-        if scan_views and np.any(np.abs(np.linalg.norm(q, axis=1) - 1.0) > QUAT_TOLERANCE):
-            raise DatasetError(path, name, "scan/eef_quat", "not unit norm")
+        _check_unit_quats(path, name, "scan/eef_quat", q, "view")
     return {
         "scan_views": scan_views,
         "steps": n,

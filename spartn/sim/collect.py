@@ -225,7 +225,7 @@ def check_settings(config, expert: str, depth: bool, scan: int = 0) -> None:
     """Raise ``ValueError`` (``"expert …"``, ``"depth: …"``, ``"scan: …"``: the option it names first) when
     ``expert``, ``depth`` or ``scan`` do not fit the simulator of the scene ``config``."""
     from spartn.sim.expert import EXPERTS
-    from spartn.sim.scan import MAX_SCAN
+    from spartn.sim.scan import check_scan_size
 
     robosuite = is_robosuite(config)
     if robosuite and expert not in ("deadline", ROBOSUITE_EXPERT):
@@ -236,8 +236,7 @@ def check_settings(config, expert: str, depth: bool, scan: int = 0) -> None:
         raise ValueError("depth: robosuite collections store RGB only")
     if robosuite and scan:
         raise ValueError("scan: robosuite collections have no pre-demo scan")
-    if not 0 <= int(scan) <= MAX_SCAN:
-        raise ValueError(f"scan: need 0 <= K <= {MAX_SCAN} views, got {scan}")
+    check_scan_size(scan)
 
 
 def collect(objects, episodes: int, seed: int, out, dart: bool = False, workers: int = 1, image_size: int = 96,

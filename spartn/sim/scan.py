@@ -40,11 +40,16 @@ MAX_SCAN = len(SCAN_POSITIONS) * (1 + len(SCAN_TILTS))
 MIN_HEIGHT = 0.1
 
 
+def check_scan_size(k: int) -> None:
+    """Raise ``ValueError`` (``"scan: …"``) for a scan size ``k`` outside 0–:data:`MAX_SCAN`."""
+    if not 0 <= int(k) <= MAX_SCAN:
+        raise ValueError(f"scan: need 0 <= K <= {MAX_SCAN} views, got {k}")
+
+
 def scan_poses(center, k: int, robot_base=ROBOT_BASE) -> np.ndarray:
     """(k, 4, 4) ``T_world_ee`` of the first ``k`` poses of the fixed scan set around ``center`` (the object's
     start position, world frame). Raises ``ValueError`` for ``k`` outside 0–:data:`MAX_SCAN`."""
-    if not 0 <= int(k) <= MAX_SCAN:
-        raise ValueError(f"scan: need 0 <= K <= {MAX_SCAN} views, got {k}")
+    check_scan_size(k)
     center = np.asarray(center, dtype=np.float64)
     to_robot = np.arctan2(robot_base[1] - center[1], robot_base[0] - center[0])
     looks = []
@@ -80,4 +85,4 @@ def scan_views(scene, k: int) -> dict[str, np.ndarray] | None:
     return {"images": images, "T_world_ee": poses}
 
 
-__all__ = ["MAX_SCAN", "SCAN_POSITIONS", "SCAN_TILTS", "scan_poses", "scan_views"]
+__all__ = ["MAX_SCAN", "SCAN_POSITIONS", "SCAN_TILTS", "check_scan_size", "scan_poses", "scan_views"]
