@@ -37,6 +37,9 @@ def train_cmd(
                                        "~1/(1 − decay) steps: keep that well below --steps (0.999 over 2,000 "
                                        "steps failed: docs/results.md).")] = 0.0,
     lr_schedule: Annotated[str, typer.Option(help="constant | cosine (decays to 0 at --steps).")] = "constant",
+    grad_clip: Annotated[float, typer.Option(help="Largest global gradient norm of a step (0 = no clipping).")] = 1.0,
+    keep: Annotated[str, typer.Option(help="The policy's weights: best-valid (lowest validation loss of the "
+                                      "checks every 250 steps and at the end) | last.")] = "best-valid",
     quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
 ):
     """Behaviour cloning on D (∪ D~): Algorithm 1 line 19. Prints the checkpoint path and final losses."""
@@ -49,16 +52,22 @@ def train_cmd(
         cfg = TrainConfig(data=data, aug=aug, encoder=encoder, loss=loss, steps=steps, batch=batch, lr=lr, seed=seed,
                           out=out, image_aug=image_aug, weights=weights, resume=resume, device=device,
                           quiet=quiet, ckpt_every=ckpt_every, proprio=proprio, time_input=time_input,
-                          horizon=horizon, threads=threads or None, ema=ema, lr_schedule=lr_schedule)
+                          horizon=horizon, threads=threads or None, ema=ema, lr_schedule=lr_schedule,
+                          grad_clip=grad_clip, keep=keep)
         ckpt = train(cfg)
     except ValueError as err:
         if type(err).__name__ == "DatasetError":
             raise
         raise SpartnInputError(str(err)) from None
-    log = json.loads((out / "train_log.jsonl").read_text().splitlines()[-1])
-    valid = log.get("valid_loss")
+    records = [json.loads(line) for line in (out / "train_log.jsonl").read_text().splitlines()]
+    log, valid = records[-1], records[-1].get("valid_loss")
+    import torch
+
+    kept = int(torch.load(ckpt, map_location="cpu", weights_only=False).get("kept_step", log["step"]))
+    at = {r["step"]: r.get("valid_loss") for r in records}.get(kept)
     typer.echo(f"wrote {ckpt}: step {log['step']}, train loss {log['loss']:.4f}"
-               + (f", valid loss {valid:.4f}" if valid is not None else ""))
+               + (f", valid loss {valid:.4f}" if valid is not None else "")
+               + (f"; the policy is step {kept}'s weights (valid loss {at:.4f})" if kept != log["step"] and at else ""))
 
 
 @app.command("policy-error")

@@ -51,6 +51,8 @@ class DaggerConfig:
     lr: float = 5e-4
     ema: float = 0.0
     lr_schedule: str = "constant"
+    grad_clip: float = 1.0
+    keep: str = "best-valid"
     seed: int = 0
     #: rollout cap; None: the scene's own (40 on the bundled benchmark, DESIGN §5; robosuite's per task).
     max_steps: int | None = None
@@ -201,7 +203,8 @@ def dagger(config: DaggerConfig) -> dict:
 
     def bc(round_dir: Path, extra) -> Path:
         tc = TrainConfig(data=cfg.data, out=round_dir, encoder=cfg.encoder, loss=cfg.loss, steps=cfg.steps,
-                         batch=cfg.batch, lr=cfg.lr, ema=cfg.ema, lr_schedule=cfg.lr_schedule, seed=cfg.seed,
+                         batch=cfg.batch, lr=cfg.lr, ema=cfg.ema, lr_schedule=cfg.lr_schedule,
+                         grad_clip=cfg.grad_clip, keep=cfg.keep, seed=cfg.seed,
                          quiet=cfg.quiet, extra=extra, ckpt_every=max(cfg.steps, 1), time_input=cfg.time_input,
                          horizon=cfg.horizon, device=cfg.device, threads=cfg.threads)
         return train(tc)

@@ -165,9 +165,15 @@ RECIPE_KEYS = ("ema", "lr_schedule")
 
 
 def _recipe(tr: dict) -> dict:
-    """The optional training settings a BC or DAgger job gets: the recipe keys the profile sets, and the
-    remaining-time input only when it is on (a profile with it off keys like a run made before it existed)."""
+    """The optional training settings a BC or DAgger job gets: the recipe keys the profile sets, the remaining-time
+    input only when it is on (a profile with it off keys like a run made before it existed), and always the gradient
+    clip and the weights kept (the profile's, else TrainConfig's defaults: policies trained before they existed were
+    not clipped and kept their last weights, so their keys must not match)."""
+    from spartn.policy.trainer import TrainConfig
+
     out = {k: tr[k] for k in RECIPE_KEYS if k in tr}
+    out["grad_clip"] = float(tr.get("grad_clip", TrainConfig.grad_clip))
+    out["keep"] = str(tr.get("keep", TrainConfig.keep))
     if tr.get("time_input"):
         out.update(time_input=True, horizon=int(tr.get("horizon", 20)))
     return out
@@ -312,14 +318,19 @@ def run_experiment(
     # (Diagnostics), so they are collected whenever the profile budgets them, whichever methods run.
     need_dart = int(col.get("dart_episodes", 0)) > 0
 
-    def collect_stage():
-        from spartn.sim.benchmarks import robosuite_task
-        from spartn.sim.collect import code_fingerprint, collect
-        from spartn.sim.objects import resolve_objects
+    # The simulator's code keys every stage that runs it: the collect (a collect made by other code is never
+    # reused), DAgger's rollouts and the evaluations. A change that leaves the demos' bytes as they were (the solid
+    # table of 262b62e did) still changes every rollout.
+    from spartn.sim.benchmarks import robosuite_task
+    from spartn.sim.collect import code_fingerprint
+    from spartn.sim.objects import resolve_objects
 
-        # The simulator's code keys the demos too: a collect made by other code is never reused.
-        robosuite = robosuite_task(resolve_objects(col["objects"])) is not None
-        key = {"collect": col, "dart": need_dart, "sim_code": code_fingerprint(robosuite)}
+    sim_code = code_fingerprint(robosuite_task(resolve_objects(col["objects"])) is not None)
+
+    def collect_stage():
+        from spartn.sim.collect import collect
+
+        key = {"collect": col, "dart": need_dart, "sim_code": sim_code}
         if (info := cache.done("collect", out / "collect", key)) is not None:
             return {**info, "cached": True}
         _log(
@@ -503,7 +514,8 @@ def run_experiment(
     def _dagger_job_for(m: Method, seed: int) -> dict | None:
         """The DAgger job of one seed, or None when cached."""
         unit = policy_dir(m, seed)
-        key = {"dagger": dg, "train": _keyed(tr, train_device), "collect": col_key, "seed": seed}
+        key = {"dagger": dg, "train": _keyed({**tr, **_recipe(tr)}, train_device), "collect": col_key, "seed": seed,
+               "sim_code": sim_code}
         if cache.done("train", unit, key) is not None:
             return None
         # Round 0 of DAgger is the plain BC policy of the same seed when this run trained one.
@@ -534,8 +546,6 @@ def run_experiment(
 
     # ---- eval ---------------------------------------------------------------------------------------------
     def eval_stage():
-        from spartn.sim.objects import resolve_objects
-
         jobs, digests = [], {}
         # One thread on a local pool (the simulator, not torch, is the cost); on Ray the task's CPUs.
         eval_threads = task_threads(1, ray_address, resources["eval"]) if ray_address is not None else 1
@@ -562,9 +572,8 @@ def run_experiment(
                     if ckpt not in digests:  # one hash per checkpoint, however many sets evaluate it
                         digests[ckpt] = file_digest(ckpt)
                     rel = {"checkpoint": os.path.relpath(ckpt, out), "out": os.path.relpath(unit, out)}
-                    key = {"job": {**job, **rel}, "train": tr, "checkpoint_sha256": digests[ckpt]}
-                    legacy = {"job": job, "train": tr, "mtime": os.path.getmtime(ckpt)}
-                    if cache.done("eval", unit, key, legacy) is None:
+                    key = {"job": {**job, **rel}, "train": tr, "checkpoint_sha256": digests[ckpt], "sim_code": sim_code}
+                    if cache.done("eval", unit, key) is None:  # no legacy key: those did not record the simulator
                         jobs.append({**job, "threads": eval_threads, "_unit": str(unit), "_key": key})
         per = f"{ev['episodes']} episodes per set" if "episodes" in ev else f"{ev['trials']} trials per object"
         _log(quiet, f"eval: {len(jobs)} policy × set evaluations, {per}")

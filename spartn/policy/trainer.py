@@ -34,6 +34,7 @@ from spartn.progress import progress_bar
 CHECKPOINT_NAME = "checkpoint.pt"
 CHECKPOINT_FORMAT = "spartn-policy/1"
 LR_SCHEDULES = ("constant", "cosine")
+KEEP = ("last", "best-valid")
 
 
 @dataclass
@@ -80,6 +81,16 @@ class TrainConfig:
     #: torch intra-op threads while training (None: leave torch's setting). One by default: on a shared
     #: 2-core machine two OpenMP threads measured 7× slower per step than one (spin-wait contention).
     threads: int | None = 1
+    #: Largest global gradient norm of a step (``torch.nn.utils.clip_grad_norm_``); 0 = no clipping (App. D.1 and
+    #: every run before 2026-12-18). At 1.0, about the 99th percentile of a BC run's norms (median 0.29): without
+    #: it, single batches late in training (norm 12-17) threw two DAgger rounds onto a loss spike their last
+    #: checkpoint kept (valid loss 0.019 and 0.035 against 0.003; both policies 0 % OOD; docs/results.md).
+    grad_clip: float = 1.0
+    #: Which weights the checkpoint's policy is: "last" (the final step's, App. D.1 and every run before 2026-12-18)
+    #: or "best-valid" (those of the validation check, every ``eval_every`` steps and at the end, with the lowest
+    #: validation loss on D's held-out demos: a late loss spike cannot end up in the policy). Without a
+    #: validation split, "best-valid" keeps the last weights.
+    keep: str = "best-valid"
 
     def __post_init__(self):
         if self.encoder not in ENCODERS:
@@ -96,6 +107,10 @@ class TrainConfig:
             raise ValueError(f"ema must be in [0, 1), got {self.ema}")
         if self.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"unknown lr_schedule {self.lr_schedule!r} (choose from {', '.join(LR_SCHEDULES)})")
+        if self.keep not in KEEP:
+            raise ValueError(f"unknown keep {self.keep!r} (choose from {', '.join(KEEP)})")
+        if not self.grad_clip >= 0:
+            raise ValueError(f"grad_clip must be >= 0 (0 = off), got {self.grad_clip}")
         if self.horizon < 1:
             raise ValueError(f"horizon must be at least 1 step, got {self.horizon}")
         self.head_hidden = tuple(int(h) for h in self.head_hidden)
@@ -324,6 +339,8 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
         scale = torch.as_tensor(data.action_scale, dtype=torch.float32, device=device)
         augment = ImageAugment(data.image_size) if cfg.image_aug else None
         step, log = 0, []
+        # keep="best-valid": the policy weights (the EMA's when on) at the lowest validation loss so far.
+        best: dict | None = None
         if cfg.resume and ckpt_path.exists():
             try:
                 # On the CPU: the RNG states must stay CPU ByteTensors for set_rng_state (a CUDA map_location would
@@ -344,19 +361,30 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
             sampler.load_state_dict(ckpt["sampler"])
             torch.set_rng_state(ckpt["torch_rng"])
             step, log = int(ckpt["step"]), list(ckpt.get("log", []))
+            if "best" in ckpt:
+                best = ckpt["best"]
         write_text(out / "config.json", json.dumps({"train": cfg.to_dict(), "policy": model.config.to_dict(),
                                                      "data": data.summary()}, indent=2))
 
+        def policy_weights() -> dict:
+            return (ema.module if ema is not None else model).state_dict()
+
         def save(step_now: int) -> None:
+            selected = best is not None and cfg.keep == "best-valid"
+            kept = best["model"] if selected else policy_weights()
             _atomic_save({
                 "format": CHECKPOINT_FORMAT,
                 "policy_config": model.config.to_dict(),
                 "train_config": cfg.to_dict(),
                 "action_scale": np.asarray(data.action_scale, dtype=np.float64).tolist(),
                 "image_size": list(data.image_size),
-                # The policy is the weight average when EMA is on; the raw weights are kept to resume.
-                "model": (ema.module if ema is not None else model).state_dict(),
-                **({"raw_model": model.state_dict(), "ema": ema.state_dict()} if ema is not None else {}),
+                # The policy is the weight average when EMA is on, and with keep="best-valid" those weights at the
+                # lowest validation loss; the training state is kept beside it to resume.
+                "model": kept,
+                **({"raw_model": model.state_dict()} if ema is not None or selected else {}),
+                "kept_step": best["step"] if selected else step_now,
+                **({"ema": ema.state_dict()} if ema is not None else {}),
+                **({"best": best} if best is not None else {}),
                 **({"scheduler": scheduler.state_dict()} if scheduler is not None else {}),
                 "optimizer": optimizer.state_dict(),
                 "sampler": sampler.state_dict(),
@@ -388,6 +416,8 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
                 loss, parts = _batch_loss(model, batch, scale, cfg, device, augment)
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
+                if cfg.grad_clip > 0:  # the norm stays on the device: no host sync
+                    torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
                 optimizer.step()
                 if scheduler is not None:
                     scheduler.step()
@@ -412,6 +442,9 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
                         record["valid_loss"] = None if v is None else v["loss"]
                         if v is not None:
                             record.update(valid_pose=v["pose"], valid_gripper=v["gripper"])
+                            if cfg.keep == "best-valid" and (best is None or v["loss"] < best["valid_loss"]):
+                                weights = {k: t.detach().clone() for k, t in policy_weights().items()}
+                                best = {"step": step, "valid_loss": v["loss"], "model": weights}
                     log.append(record)
                     bar.update(task, status=f"loss {record['loss']:.4f}")
                     sums.zero_()
@@ -433,7 +466,8 @@ def _check_resumable(ckpt: dict, cfg: TrainConfig, data=None) -> None:
         raise ValueError(f"--resume: the checkpoint was trained on other data ({d['original_samples']} original + "
                          f"{d['augmented_samples']} augmented samples, fingerprint {was}); this run has "
                          f"{len(data.original)} + {len(data.augmented)}, fingerprint {data.fingerprint()}")
-    for key in ("encoder", "loss", "batch", "proprio", "time_input", "horizon", "seed", "ema", "lr_schedule"):
+    for key in ("encoder", "loss", "batch", "proprio", "time_input", "horizon", "seed", "ema", "lr_schedule",
+                "grad_clip", "keep"):
         if key in old and old[key] != getattr(cfg, key) and not (
             isinstance(old[key], list) and tuple(old[key]) == getattr(cfg, key)
         ):

@@ -239,14 +239,15 @@ def test_a_changed_setting_reruns_exactly_the_stages_downstream_of_it(tmp_path, 
 
 
 def test_other_simulator_code_recollects_and_only_changed_demos_rerun_the_rest(tmp_path, monkeypatch):
-    """The collect is keyed by the simulator's code (a run never reuses demos made by other code), and every later
-    stage by the demos' bytes: new code that collects the same bytes reruns the collect only, new code that
-    collects other demos reruns everything."""
+    """The collect, DAgger and the evaluations are keyed by the simulator's code (a run never reuses demos or
+    rollouts made by other code), every later stage by the demos' bytes too: new code that collects the same bytes
+    reruns the collect and the evaluations (the solid table of 262b62e changed no demo and every rollout), new code
+    that collects other demos reruns everything."""
     import spartn.sim.collect
 
     calls: list = []
     _fake_stages(monkeypatch, calls)
-    overrides = ["collect.dart_episodes=1", "methods.run=['bc','ha']", "experiment.workers=1"]
+    overrides = ["collect.dart_episodes=1", "methods.run=['bc','ha','dagger']", "experiment.workers=1"]
 
     def rerun() -> set:
         calls.clear()
@@ -254,11 +255,13 @@ def test_other_simulator_code_recollects_and_only_changed_demos_rerun_the_rest(t
         return {c for c in calls if c[0] != "report"}
 
     collects = {("collect", "demos.hdf5"), ("collect", "dart.hdf5")}
-    downstream = {("augment", "homography"), ("train", "bc"), ("train", "ha"), ("eval", "bc"), ("eval", "ha")}
+    rollouts = {("train", "dagger"), ("eval", "bc"), ("eval", "ha"), ("eval", "dagger")}
+    downstream = {("augment", "homography"), ("train", "bc"), ("train", "ha")} | rollouts
     assert rerun() == collects | downstream
     assert rerun() == set()
     monkeypatch.setattr(spartn.sim.collect, "code_fingerprint", lambda robosuite=False: "other-code")
-    assert rerun() == collects  # the same bytes: the later stages stay cached
+    # The same bytes: the BC policies stay cached; DAgger's rollouts and every evaluation in the new simulator do not.
+    assert rerun() == collects | rollouts
     fake = spartn.sim.collect.collect
 
     def other_demos(objects, episodes, seed, out, **kw):

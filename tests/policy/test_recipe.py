@@ -75,3 +75,54 @@ def test_recipe_options_are_checked():
         TrainConfig(data="x", lr_schedule="linear")
     with pytest.raises(ValueError, match="ema"):
         TrainConfig(data="x", ema=1.0)
+
+
+def test_grad_clip_bounds_every_steps_gradient_norm(tmp_path, demos_file, monkeypatch):
+    """The gradient the optimiser steps on has a global norm <= grad_clip; with 0 it is the raw gradient."""
+    norms: list[float] = []
+    real_step = torch.optim.Adam.step
+
+    def recording_step(self, *a, **kw):
+        grads = [p.grad for group in self.param_groups for p in group["params"] if p.grad is not None]
+        norms.append(float(torch.linalg.vector_norm(torch.stack([torch.linalg.vector_norm(g) for g in grads]))))
+        return real_step(self, *a, **kw)
+
+    monkeypatch.setattr(torch.optim.Adam, "step", recording_step)
+    train(_config(demos_file, tmp_path / "raw", grad_clip=0.0))
+    raw, norms[:] = list(norms), []
+    clip = 0.5 * min(raw)
+    train(_config(demos_file, tmp_path / "clipped", grad_clip=clip))
+    assert len(norms) == len(raw) == 6
+    assert all(n <= clip * (1 + 1e-4) for n in norms)
+    assert norms[0] == pytest.approx(clip, rel=1e-4)  # the first step's gradient is the raw one, scaled down
+
+
+def test_best_valid_keeps_the_weights_of_the_lowest_validation_loss(tmp_path, demos_file, monkeypatch):
+    """keep="best-valid": the policy is the weights at the validation check with the lowest loss (here the one
+    at step 4 of 6, the losses scripted), which are step 4's of the same run; keep="last" is the final step's."""
+    import spartn.policy.trainer as trainer
+
+    real = trainer.validation_losses
+    script = iter([0.5, 0.1, 0.3])  # the checks at steps 2, 4 and 6
+
+    def scripted(*a, **kw):
+        out = real(*a, **kw)
+        return {**out, "loss": next(script)}
+
+    monkeypatch.setattr(trainer, "validation_losses", scripted)
+    best = _ckpt(train(_config(demos_file, tmp_path / "best")))
+    monkeypatch.setattr(trainer, "validation_losses", real)
+    four = _ckpt(train(_config(demos_file, tmp_path / "four", steps=4, keep="last")))
+    last = _ckpt(train(_config(demos_file, tmp_path / "last", keep="last")))
+    assert best["kept_step"] == 4 and last["kept_step"] == 6 and best["step"] == 6
+    for k in best["model"]:
+        assert torch.equal(best["model"][k], four["model"][k]), k
+        assert torch.equal(best["raw_model"][k], last["model"][k]), k  # training went on from the last weights
+    assert any(not torch.equal(best["model"][k], last["model"][k]) for k in last["model"])
+
+
+def test_keep_and_grad_clip_are_checked():
+    with pytest.raises(ValueError, match="keep"):
+        TrainConfig(data="x", keep="first")
+    with pytest.raises(ValueError, match="grad_clip"):
+        TrainConfig(data="x", grad_clip=-1.0)
