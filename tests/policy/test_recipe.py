@@ -1,4 +1,5 @@
-"""The training recipe that cuts seed spread (issue 16): EMA weights and a cosine learning-rate decay."""
+"""The training recipe that cuts seed spread (issue 16): EMA weights, a cosine learning-rate decay, the gradient
+clip and the best-valid weights."""
 
 from __future__ import annotations
 
@@ -126,3 +127,28 @@ def test_keep_and_grad_clip_are_checked():
         TrainConfig(data="x", keep="first")
     with pytest.raises(ValueError, match="grad_clip"):
         TrainConfig(data="x", grad_clip=-1.0)
+
+
+def test_resume_keeps_the_best_weights_found_before_the_kill(tmp_path, demos_file, monkeypatch):
+    """The best-valid weights of a check before a kill survive --resume: the lowest loss here is step 2's, the run
+    dies after its step-3 checkpoint, and the resumed run's later checks (4, 6) are worse, so step 2's weights stay
+    the policy, bit for bit those of an uninterrupted run."""
+    import spartn.policy.trainer as trainer
+
+    real = trainer.validation_losses
+
+    def scripted(losses):
+        it = iter(losses)
+        return lambda *a, **kw: {**real(*a, **kw), "loss": next(it)}
+
+    kw = {"ckpt_every": 3}
+    monkeypatch.setattr(trainer, "validation_losses", scripted([0.1, 0.4, 0.3]))
+    full = _ckpt(train(_config(demos_file, tmp_path / "full", **kw)))
+    monkeypatch.setattr(trainer, "validation_losses", scripted([0.1]))
+    _train_killed_after_first_checkpoint(_config(demos_file, tmp_path / "part", **kw), monkeypatch)
+    monkeypatch.setattr(trainer, "validation_losses", scripted([0.4, 0.3]))
+    resumed = _ckpt(train(_config(demos_file, tmp_path / "part", resume=True, **kw)))
+    assert full["kept_step"] == resumed["kept_step"] == 2 and resumed["step"] == 6
+    for k in full["model"]:
+        assert torch.equal(full["model"][k], resumed["model"][k]), k
+        assert torch.equal(full["raw_model"][k], resumed["raw_model"][k]), k
