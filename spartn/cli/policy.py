@@ -11,6 +11,15 @@ import typer
 
 from spartn.cli.common import SpartnInputError, app
 
+# The training recipe's options, shared by `train` and `dagger` (whose every retraining uses them).
+EmaOption = Annotated[float, typer.Option(help="EMA decay of the weights per step (0 = off). It averages over "
+                                          "~1/(1 − decay) steps: keep that well below --steps (0.999 over 2,000 "
+                                          "steps failed: docs/results.md).")]
+LrScheduleOption = Annotated[str, typer.Option(help="constant | cosine (decays to 0 at --steps).")]
+GradClipOption = Annotated[float, typer.Option(help="Largest global gradient norm of a step (0 = no clipping).")]
+KeepOption = Annotated[str, typer.Option(help="The policy's weights: best-valid (lowest validation loss of the "
+                                         "checks every 250 steps and at the end) | last.")]
+
 
 @app.command("train")
 def train_cmd(
@@ -33,13 +42,10 @@ def train_cmd(
                                              help="Feed the remaining time max(H - t, 1)/H to the head.")] = False,
     horizon: Annotated[int, typer.Option(help="H of the time input (GA-DDPG: 20 steps).")] = 20,
     threads: Annotated[int, typer.Option(help="torch threads while training (0: torch's default).")] = 1,
-    ema: Annotated[float, typer.Option(help="EMA decay of the weights per step (0 = off). It averages over "
-                                       "~1/(1 − decay) steps: keep that well below --steps (0.999 over 2,000 "
-                                       "steps failed: docs/results.md).")] = 0.0,
-    lr_schedule: Annotated[str, typer.Option(help="constant | cosine (decays to 0 at --steps).")] = "constant",
-    grad_clip: Annotated[float, typer.Option(help="Largest global gradient norm of a step (0 = no clipping).")] = 1.0,
-    keep: Annotated[str, typer.Option(help="The policy's weights: best-valid (lowest validation loss of the "
-                                      "checks every 250 steps and at the end) | last.")] = "best-valid",
+    ema: EmaOption = 0.0,
+    lr_schedule: LrScheduleOption = "constant",
+    grad_clip: GradClipOption = 1.0,
+    keep: KeepOption = "best-valid",
     quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
 ):
     """Behaviour cloning on D (∪ D~): Algorithm 1 line 19. Prints the checkpoint path and final losses."""
@@ -114,6 +120,10 @@ def dagger_cmd(
         help="FIRST,STOP: relabel only rollout steps FIRST <= t < STOP (default: GA-DDPG's window); "
              "'all': every visited step.")] = "6,12",
     device: Annotated[str | None, typer.Option(help="torch device of the retraining (default cpu).")] = None,
+    ema: EmaOption = 0.0,
+    lr_schedule: LrScheduleOption = "constant",
+    grad_clip: GradClipOption = 1.0,
+    keep: KeepOption = "best-valid",
     quiet: Annotated[bool, typer.Option(help="No progress bars.")] = False,
 ):
     """DAgger (the paper's online baseline): roll out, relabel with the expert, aggregate, retrain."""
@@ -121,10 +131,6 @@ def dagger_cmd(
 
     if not data.exists():
         raise SpartnInputError(f"{data}: no such file")
-    if rounds < 0 or episodes_per_round < 1:
-        raise SpartnInputError("--rounds must be ≥ 0 and --episodes-per-round ≥ 1")
-    if encoder not in ("conv", "resnet18") or loss not in ("mse", "point-matching"):
-        raise SpartnInputError(f"--encoder {encoder!r} / --loss {loss!r}: choose conv|resnet18, mse|point-matching")
     if init_policy is not None and not init_policy.exists():
         raise SpartnInputError(f"{init_policy}: no such file")
     window = None
@@ -134,13 +140,15 @@ def dagger_cmd(
         except ValueError:
             raise SpartnInputError(f"--label-steps {label_steps!r}: expected FIRST,STOP (two integers)") from None
         window = (first, stop)
-    try:  # DaggerConfig checks the window's range (0 <= FIRST < STOP)
+    try:  # DaggerConfig checks the window (0 <= FIRST < STOP), the schedule and the training recipe
         cfg = DaggerConfig(data=data, out=out, objects=objects, rounds=rounds, episodes_per_round=episodes_per_round,
                            steps=steps, encoder=encoder, loss=loss, batch=batch, lr=lr, seed=seed,
                            init_policy=init_policy, time_input=time_input, horizon=horizon, label_steps=window,
-                           device=device, quiet=quiet)
+                           device=device, ema=ema, lr_schedule=lr_schedule, grad_clip=grad_clip, keep=keep,
+                           quiet=quiet)
     except ValueError as err:
-        raise SpartnInputError(f"--label-steps {label_steps!r}: {err}") from None
+        bad_window = str(err).startswith("label_steps")
+        raise SpartnInputError(f"--label-steps {label_steps!r}: {err}" if bad_window else str(err)) from None
     summary = dagger(cfg)
     for r in summary["rounds"]:
         rate = r.get("rollout_success")

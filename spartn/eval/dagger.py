@@ -80,6 +80,20 @@ class DaggerConfig:
             if not 0 <= first < stop:
                 raise ValueError(f"label_steps: need 0 <= first < stop, got {tuple(self.label_steps)}")
             self.label_steps = (first, stop)
+        if self.rounds < 0 or self.episodes_per_round < 1:
+            raise ValueError(f"need rounds >= 0 and episodes_per_round >= 1, got {self.rounds} and "
+                             f"{self.episodes_per_round}")
+        self.train_config(Path(self.out))  # the recipe fails here (bad keep, lr, ...), not after the first rollouts
+
+    def train_config(self, out: Path, extra: str | Path | None = None):
+        """The :class:`spartn.policy.TrainConfig` of one (re)training into ``out`` (with ``extra``: D_dagger)."""
+        from spartn.policy import TrainConfig
+
+        return TrainConfig(data=self.data, out=out, encoder=self.encoder, loss=self.loss, steps=self.steps,
+                           batch=self.batch, lr=self.lr, ema=self.ema, lr_schedule=self.lr_schedule,
+                           grad_clip=self.grad_clip, keep=self.keep, seed=self.seed, quiet=self.quiet, extra=extra,
+                           ckpt_every=max(self.steps, 1), time_input=self.time_input, horizon=self.horizon,
+                           device=self.device, threads=self.threads)
 
     def to_dict(self) -> dict:
         d = {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(self).items()}
@@ -188,7 +202,7 @@ def _finished_rounds(path: Path, identity: dict, last: int) -> tuple[list[dict],
 
 def dagger(config: DaggerConfig) -> dict:
     """Run DAgger; returns the summary (also written to ``out/summary.json``) with the final checkpoint path."""
-    from spartn.policy import Policy, TrainConfig, train
+    from spartn.policy import Policy, train
     from spartn.sim.benchmarks import config_from_meta
     from spartn.sim.objects import resolve_objects
 
@@ -202,12 +216,7 @@ def dagger(config: DaggerConfig) -> dict:
     expert = cfg.expert or str(meta.attrs.get("expert", "deadline"))
 
     def bc(round_dir: Path, extra) -> Path:
-        tc = TrainConfig(data=cfg.data, out=round_dir, encoder=cfg.encoder, loss=cfg.loss, steps=cfg.steps,
-                         batch=cfg.batch, lr=cfg.lr, ema=cfg.ema, lr_schedule=cfg.lr_schedule,
-                         grad_clip=cfg.grad_clip, keep=cfg.keep, seed=cfg.seed,
-                         quiet=cfg.quiet, extra=extra, ckpt_every=max(cfg.steps, 1), time_input=cfg.time_input,
-                         horizon=cfg.horizon, device=cfg.device, threads=cfg.threads)
-        return train(tc)
+        return train(cfg.train_config(round_dir, extra))
 
     # Resume after the rounds a killed run finished with the same settings (devices and verbosity aside).
     progress_path = out / "progress.json"

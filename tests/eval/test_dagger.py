@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -167,3 +168,48 @@ def test_the_cli_refuses_a_bad_labelling_window_in_one_line(tmp_path, bad):
     r = CliRunner().invoke(app, ["dagger", "--data", str(data), "--out", str(tmp_path / "d"), "--label-steps", bad])
     assert isinstance(r.exception, SpartnInputError) and "--label-steps" in str(r.exception)
     assert not (tmp_path / "d").exists()
+
+
+def test_dagger_trains_with_train_s_recipe_defaults():
+    """Every field DaggerConfig shares with TrainConfig has TrainConfig's default, except the two the rollout
+    schedule decides: DAgger's own output folder and its data (required in both)."""
+    import dataclasses
+
+    from spartn.policy import TrainConfig
+
+    train = {f.name: f.default for f in dataclasses.fields(TrainConfig)}
+    shared = {f.name: f.default for f in dataclasses.fields(DaggerConfig) if f.name in train}
+    assert {"steps", "batch", "lr", "ema", "lr_schedule", "grad_clip", "keep", "time_input", "horizon",
+            "threads"} <= shared.keys()
+    assert {k: v for k, v in shared.items() if v != train[k]} == {"out": "runs/dagger"}
+    tc = DaggerConfig(data="x", grad_clip=0.0, keep="last", ema=0.5, lr_schedule="cosine").train_config(
+        Path("r"), extra="agg.hdf5")
+    assert (tc.grad_clip, tc.keep, tc.ema, tc.lr_schedule, tc.extra, tc.out) == (0.0, "last", 0.5, "cosine",
+                                                                                 "agg.hdf5", Path("r"))
+
+
+@pytest.mark.parametrize("field, value", [("keep", "best"), ("lr_schedule", "step"), ("grad_clip", -1.0),
+                                          ("encoder", "vit"), ("rounds", -1), ("episodes_per_round", 0)])
+def test_a_bad_recipe_fails_before_any_rollout(field, value):
+    with pytest.raises(ValueError, match=field):
+        DaggerConfig(data="x", **{field: value})
+
+
+def test_the_cli_passes_the_recipe_and_refuses_a_bad_one(tmp_path, monkeypatch):
+    from typer.testing import CliRunner
+
+    import spartn.eval.dagger as dagger_mod
+    from spartn.cli import SpartnInputError, app
+
+    data = tmp_path / "demos.hdf5"
+    data.write_bytes(b"")
+    seen = []
+    monkeypatch.setattr(dagger_mod, "dagger", lambda cfg: seen.append(cfg) or {"rounds": [], "checkpoint": "c"})
+    args = ["dagger", "--data", str(data), "--out", str(tmp_path / "d")]
+    r = CliRunner().invoke(app, [*args, "--grad-clip", "0", "--keep", "last", "--ema", "0.9", "--lr-schedule",
+                                 "cosine"])
+    assert r.exit_code == 0, r.output
+    assert (seen[0].grad_clip, seen[0].keep, seen[0].ema, seen[0].lr_schedule) == (0.0, "last", 0.9, "cosine")
+    r = CliRunner().invoke(app, [*args, "--keep", "best"])
+    assert isinstance(r.exception, SpartnInputError) and "unknown keep 'best'" in str(r.exception)
+    assert len(seen) == 1 and not (tmp_path / "d").exists()
