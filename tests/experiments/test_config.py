@@ -48,9 +48,9 @@ def test_paper_lite_follows_the_protocol():
     imgaug = load_profile("paper-lite-imgaug")
     assert {"bc-imgaug", "spartn-imgaug"} <= set(imgaug["methods"]["run"])
     assert imgaug["collect"] == config["collect"] and imgaug["augment"] == config["augment"]
-    # GA-DDPG's protocol (docs/sim.md): the environment closes, DAgger relabels steps 6-11 only
+    # GA-DDPG's protocol (docs/sim.md): the environment closes by its depth heuristic, DAgger relabels steps 6-11
     for profile in (config, imgaug, load_profile("paper")):
-        assert profile["collect"]["close"] == "env" and profile["dagger"]["label_steps"] == [6, 12]
+        assert profile["collect"]["close"] == "depth" and profile["dagger"]["label_steps"] == [6, 12]
     assert load_profile("quick")["collect"]["close"] == "env"
 
 
