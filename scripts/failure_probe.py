@@ -26,15 +26,13 @@ import numpy as np
 _W: dict = {}
 
 
-def _init(ckpt: str, env_close: bool) -> None:
+def _init(ckpt: str, close: str) -> None:
     from spartn.eval.rollout import make_policy
     from spartn.sim.scene import GraspScene, SceneConfig
 
     policy = make_policy(ckpt, threads=1)
     h, w = policy.image_size
-    close = "env" if env_close else "policy"
-    _W.update(scene=GraspScene(SceneConfig(height=int(h), width=int(w), close=close)), policy=policy,
-              env_close=env_close)
+    _W.update(scene=GraspScene(SceneConfig(height=int(h), width=int(w), close=close)), policy=policy, close=close)
 
 
 def _nearest_grasp(scene, expert, T_world_ee) -> list[float] | None:
@@ -61,16 +59,18 @@ def _episode(job: tuple) -> dict:
     from spartn.sim.scene import pose_error
 
     obj_dict, trial, seed, max_steps = job
-    scene, policy, env_close = _W["scene"], _W["policy"], _W["env_close"]
+    scene, policy, close = _W["scene"], _W["policy"], _W["close"]
+    env_close = close in ("env", "depth")  # the policy only moves; the scene closes by its own rule
     scene.reset(ObjectSpec.from_dict(obj_dict), seed)
     if hasattr(policy, "reset"):
         policy.reset()
     expert = Expert(relabel=True)
     trans_err, rot_err, close_err, switches, closable_step = [], [], None, 0, None
     last_grasp = None
+    table_steps, moves = 0, []  # depth close: steps the table held the hand up; each step's hand motion (mm)
     while not scene.done and scene.num_steps < max_steps:
         image, T_world_ee = scene.observe()
-        if not env_close and closable_step is None and scene.closable():  # (an env-close scene tests it itself)
+        if close != "env" and closable_step is None and scene.closable():  # (an env-close scene tests it itself)
             closable_step = scene.num_steps
         label = expert.act(scene)
         if last_grasp is not None and expert._T_obj_grasp is not None and \
@@ -87,8 +87,16 @@ def _episode(job: tuple) -> dict:
             e_pos, e_rot = pose_error(T_p, T_e)
             trans_err.append(1000.0 * e_pos)
             rot_err.append(math.degrees(e_rot))
+        target_z = (T_world_ee @ T_p)[2, 3]
         scene.step(action)
-    if env_close and scene.done and (scene.success or scene.num_steps < max_steps):
+        if close == "depth" and not scene.done:
+            T_after = scene.ee_pose()
+            table_steps += int(T_after[2, 3] > target_z + 1e-3)  # raised by the solid table
+            moves.append(1000.0 * float(np.linalg.norm(T_after[:3, 3] - T_world_ee[:3, 3])))
+    end = T_world_ee if close == "depth" else None  # the hand before the last step (its close lifts it after)
+    if end is not None and not scene.success and scene.num_steps < max_steps:
+        close_err = _nearest_grasp(scene, expert, end)  # the heuristic fired and the lift failed
+    if close == "env" and scene.done and (scene.success or scene.num_steps < max_steps):
         closable_step = scene.num_steps  # the scene closed after this step (a failed close on the last step reads
         # as capped)
     if scene.success:
@@ -104,11 +112,22 @@ def _episode(job: tuple) -> dict:
             "close_deg": None if close_err is None else round(math.degrees(close_err[1]), 1),
             "trans_err_mm": round(float(np.mean(trans_err)), 2) if trans_err else None,
             "rot_err_deg": round(float(np.mean(rot_err)), 2) if rot_err else None, "grasp_switches": switches,
-            "closable_step": closable_step}
+            "closable_step": closable_step,
+            **({} if end is None else _depth_fields(scene, expert, end, table_steps, moves))}
+
+
+def _depth_fields(scene, expert, T_end, table_steps: int, moves: list[float]) -> dict:
+    """Depth close: where the hand ended (its nearest grasp, height over the object's base, the table's hold on
+    it) and how much it still moved over its last 5 steps; a capped episode is one the heuristic never fired in."""
+    near = _nearest_grasp(scene, expert, T_end)
+    return {"end_grasp_mm": None if near is None else round(1000.0 * near[0], 1),
+            "end_grasp_deg": None if near is None else round(math.degrees(near[1]), 1),
+            "end_object_mm": round(1000.0 * float(np.linalg.norm(T_end[:3, 3] - scene.object_pose()[:3, 3])), 1),
+            "table_steps": table_steps, "last5_move_mm": round(float(np.mean(moves[-5:])), 2) if moves else None}
 
 
 def probe(ckpt: str, object_set: str, trials: int, seed: int, workers: int, max_steps: int = 40,
-          env_close: bool = False) -> dict:
+          close: str = "policy") -> dict:
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
@@ -118,7 +137,7 @@ def probe(ckpt: str, object_set: str, trials: int, seed: int, workers: int, max_
     jobs = [(o.to_dict(), t, trial_seed(seed, o.name, t), max_steps)
             for o in resolve_objects(object_set) for t in range(trials)]
     with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init,
-                             initargs=(ckpt, env_close)) as pool:
+                             initargs=(ckpt, close)) as pool:
         episodes = list(pool.map(_episode, jobs, chunksize=1))
     outcomes = [e["outcome"] for e in episodes]
     closes = [e for e in episodes if e["close_mm"] is not None]
@@ -128,7 +147,8 @@ def probe(ckpt: str, object_set: str, trials: int, seed: int, workers: int, max_
         return round(float(np.median(vals)), 2) if vals else None
 
     failed_closes = [e for e in closes if e["outcome"] != "success"]
-    return {"checkpoint": ckpt, "set": object_set, "episodes": len(episodes), "seed": seed, "env_close": env_close,
+    return {"checkpoint": ckpt, "set": object_set, "episodes": len(episodes), "seed": seed,
+            "env_close": close == "env", "close": close,
             "counts": {k: outcomes.count(k) for k in ("success", "capped", "closed_off", "closed_at")},
             "close_mm_median": {"success": med("close_mm", [e for e in closes if e["outcome"] == "success"]),
                                 "failed": med("close_mm", failed_closes)},
@@ -187,8 +207,11 @@ if __name__ == "__main__":
     p.add_argument("--trials", type=int, default=8)
     p.add_argument("--seed", type=int, default=1000)
     p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--env-close", action="store_true",
-                   help="GA-DDPG's protocol: the policy only moves (its gripper output is ignored) and the "
-                        "environment closes at the first state where a close lifts the object")
+    p.add_argument("--env-close", action="store_true", help="the same as --close env")
+    p.add_argument("--close", choices=("policy", "env", "depth"), default="policy",
+                   help="who closes (SceneConfig.close): the policy's g; env: the environment, at the first state "
+                        "where a close lifts the object; depth: the environment, once, by GA-DDPG's depth heuristic "
+                        "(episodes then also record where the hand ended and the table's hold on it)")
     a = p.parse_args()
-    print(json.dumps(probe(a.checkpoint, a.set, a.trials, a.seed, a.workers, env_close=a.env_close)))
+    print(json.dumps(probe(a.checkpoint, a.set, a.trials, a.seed, a.workers,
+                           close="env" if a.env_close else a.close)))
