@@ -117,8 +117,9 @@ def _episode(job: tuple) -> dict:
 
 
 def _depth_fields(scene, expert, T_end, table_steps: int, moves: list[float]) -> dict:
-    """Depth close: where the hand ended (its nearest grasp, height over the object's base, the table's hold on
-    it) and how much it still moved over its last 5 steps; a capped episode is one the heuristic never fired in."""
+    """Depth close: where the hand ended (its nearest grasp, its distance to the object's origin), on how many steps
+    the table held it up, and how much it still moved over its last 5 steps; a capped episode is one the heuristic
+    never fired in."""
     near = _nearest_grasp(scene, expert, T_end)
     return {"end_grasp_mm": None if near is None else round(1000.0 * near[0], 1),
             "end_grasp_deg": None if near is None else round(math.degrees(near[1]), 1),

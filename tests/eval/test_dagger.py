@@ -171,8 +171,8 @@ def test_the_cli_refuses_a_bad_labelling_window_in_one_line(tmp_path, bad):
 
 
 def test_dagger_trains_with_train_s_recipe_defaults():
-    """Every field DaggerConfig shares with TrainConfig has TrainConfig's default, except the two the rollout
-    schedule decides: DAgger's own output folder and its data (required in both)."""
+    """Every field DaggerConfig shares with TrainConfig has TrainConfig's default, except DAgger's own output
+    folder; ``train_config`` hands the recipe on."""
     import dataclasses
 
     from spartn.policy import TrainConfig
