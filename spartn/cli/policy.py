@@ -35,6 +35,8 @@ def train_cmd(
     image_aug: Annotated[bool, typer.Option("--image-aug", help="Random crop + colour jitter.")] = False,
     weights: Annotated[Path | None, typer.Option(help="Local ResNet-18 ImageNet state dict (resnet18).")] = None,
     resume: Annotated[bool, typer.Option("--resume", help="Continue from OUT/checkpoint.pt.")] = False,
+    init: Annotated[Path | None, typer.Option(
+        help="Start from this policy checkpoint's weights (same architecture; fresh optimizer, step 0).")] = None,
     device: Annotated[str | None, typer.Option(help="torch device (default cpu).")] = None,
     ckpt_every: Annotated[int, typer.Option(help="Checkpoint every K steps.")] = 1000,
     proprio: Annotated[bool, typer.Option("--proprio", help="Also feed T_world_ee to the head.")] = False,
@@ -51,7 +53,7 @@ def train_cmd(
     """Behaviour cloning on D (∪ D~): Algorithm 1 line 19. Prints the checkpoint path and final losses."""
     from spartn.policy import TrainConfig, train
 
-    for path in (data, aug, weights):
+    for path in (data, aug, weights, init):
         if path is not None and not path.exists():
             raise SpartnInputError(f"{path}: no such file")
     try:
@@ -59,7 +61,7 @@ def train_cmd(
                           out=out, image_aug=image_aug, weights=weights, resume=resume, device=device,
                           quiet=quiet, ckpt_every=ckpt_every, proprio=proprio, time_input=time_input,
                           horizon=horizon, threads=threads or None, ema=ema, lr_schedule=lr_schedule,
-                          grad_clip=grad_clip, keep=keep)
+                          grad_clip=grad_clip, keep=keep, init=init)
         ckpt = train(cfg)
     except ValueError as err:
         if type(err).__name__ == "DatasetError":
@@ -116,6 +118,10 @@ def dagger_cmd(
     time_input: Annotated[bool, typer.Option("--time-input/--no-time-input",
                                              help="Policies get the remaining time max(H - t, 1)/H.")] = False,
     horizon: Annotated[int, typer.Option(min=1, help="H of the time input.")] = 20,
+    warm_start: Annotated[bool, typer.Option(
+        "--warm-start/--from-scratch",
+        help="Each round fine-tunes the previous round's policy (GA-DDPG's online network) instead of retraining "
+             "from a random initialisation (Ross et al.).")] = False,
     label_steps: Annotated[str, typer.Option(
         help="FIRST,STOP: relabel only rollout steps FIRST <= t < STOP (default: GA-DDPG's window); "
              "'all': every visited step.")] = "6,12",
@@ -144,6 +150,7 @@ def dagger_cmd(
         cfg = DaggerConfig(data=data, out=out, objects=objects, rounds=rounds, episodes_per_round=episodes_per_round,
                            steps=steps, encoder=encoder, loss=loss, batch=batch, lr=lr, seed=seed,
                            init_policy=init_policy, time_input=time_input, horizon=horizon, label_steps=window,
+                           warm_start=warm_start,
                            device=device, ema=ema, lr_schedule=lr_schedule, grad_clip=grad_clip, keep=keep,
                            quiet=quiet)
     except ValueError as err:

@@ -3,7 +3,8 @@
 Round 0 trains BC on the expert demos D (Alg. 1 line 19 with D̃ = ∅). Each later round rolls the current
 policy out in the benchmark, asks the expert to re-plan from the visited states (the relabel), adds those
 (state, expert action) pairs to the aggregate D_dagger, and retrains BC on D ∪ D_dagger from scratch
-(Ross et al. 2011, with β = 0: the policy alone drives after round 0).
+(Ross et al. 2011, with β = 0: the policy alone drives after round 0), or with ``warm_start`` fine-tunes the
+previous round's policy on it, as GA-DDPG's online training keeps one network.
 
 Which states are relabelled (``DaggerConfig.label_steps``): GA-DDPG (``core/train_online.py``, ``get_flags``)
 relabels only steps ``5 < t < min(18, plan length − 8)``, i.e. t = 6–11 of its 20-step plans, each with p = 0.5,
@@ -67,6 +68,10 @@ class DaggerConfig:
     expert: str | None = None
     #: start from this BC checkpoint instead of training round 0.
     init_policy: str | Path | None = None
+    #: each round's retraining starts from the previous round's policy (fine-tuning on D ∪ D_dagger) instead of a
+    #: random initialisation: GA-DDPG trains one network online as the aggregate grows, and the DAgger policy of a
+    #: seed stays the descendant of that seed's BC policy. False: Ross et al.'s retraining from scratch.
+    warm_start: bool = False
     #: torch device of every (re)training (:class:`spartn.policy.TrainConfig`); rollouts run the policy on the CPU,
     #: one frame a step beside the simulator.
     device: str | None = None
@@ -85,15 +90,16 @@ class DaggerConfig:
                              f"{self.episodes_per_round}")
         self.train_config(Path(self.out))  # the recipe fails here (bad keep, lr, ...), not after the first rollouts
 
-    def train_config(self, out: Path, extra: str | Path | None = None):
-        """The :class:`spartn.policy.TrainConfig` of one (re)training into ``out`` (with ``extra``: D_dagger)."""
+    def train_config(self, out: Path, extra: str | Path | None = None, init: str | Path | None = None):
+        """The :class:`spartn.policy.TrainConfig` of one (re)training into ``out`` (with ``extra``: D_dagger; with
+        ``init``: starting from that checkpoint's weights)."""
         from spartn.policy import TrainConfig
 
         return TrainConfig(data=self.data, out=out, encoder=self.encoder, loss=self.loss, steps=self.steps,
                            batch=self.batch, lr=self.lr, ema=self.ema, lr_schedule=self.lr_schedule,
                            grad_clip=self.grad_clip, keep=self.keep, seed=self.seed, quiet=self.quiet, extra=extra,
                            ckpt_every=max(self.steps, 1), time_input=self.time_input, horizon=self.horizon,
-                           device=self.device, threads=self.threads)
+                           device=self.device, threads=self.threads, init=init)
 
     def to_dict(self) -> dict:
         d = {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(self).items()}
@@ -101,6 +107,8 @@ class DaggerConfig:
             del d["label_steps"]
         else:
             d["label_steps"] = list(d["label_steps"])
+        if not d["warm_start"]:  # neither do runs made before the warm start existed
+            del d["warm_start"]
         return d
 
 
@@ -215,8 +223,8 @@ def dagger(config: DaggerConfig) -> dict:
     max_steps = int(cfg.max_steps or scene_config.max_steps)
     expert = cfg.expert or str(meta.attrs.get("expert", "deadline"))
 
-    def bc(round_dir: Path, extra) -> Path:
-        return train(cfg.train_config(round_dir, extra))
+    def bc(round_dir: Path, extra, init=None) -> Path:
+        return train(cfg.train_config(round_dir, extra, init))
 
     # Resume after the rounds a killed run finished with the same settings (devices and verbosity aside).
     progress_path = out / "progress.json"
@@ -254,7 +262,7 @@ def dagger(config: DaggerConfig) -> dict:
                                                            "expert": expert})
         # Every aggregated demo trains (D's own /mask/valid stays the validation split).
         agg_path = write_demos(round_dir / "dagger.hdf5", aggregate, dmeta, valid_fraction=0.0)
-        ckpt = bc(round_dir, agg_path)
+        ckpt = bc(round_dir, agg_path, ckpt if cfg.warm_start else None)
         rounds.append({"round": r, "checkpoint": str(ckpt), "dagger_samples": int(sum(len(d) for d in aggregate)),
                        "rollout_success": float(np.mean(success)) if success else None,
                        "episodes": len(success), "aggregate": str(agg_path)})

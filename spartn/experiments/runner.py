@@ -540,6 +540,8 @@ def run_experiment(
             **_recipe(tr),
             # explicit: a profile without it relabels every step, as runs before the window did (their keys)
             "label_steps": list(dg["label_steps"]) if dg.get("label_steps") is not None else None,
+            # only when the profile sets it (it keys the unit through dg): from scratch is DaggerConfig's default
+            **({"warm_start": bool(dg["warm_start"])} if "warm_start" in dg else {}),
         }
 
     timed("train", train_stage)

@@ -91,6 +91,10 @@ class TrainConfig:
     #: validation loss on D's held-out demos: a late loss spike cannot end up in the policy). Without a
     #: validation split, "best-valid" keeps the last weights.
     keep: str = "best-valid"
+    #: Start from this policy checkpoint's weights (the kept ones) instead of a random initialisation, with a fresh
+    #: optimizer and step 0: DAgger's warm start (:class:`spartn.eval.dagger.DaggerConfig`). Its architecture must
+    #: be this run's. None: a random initialisation from ``seed`` (every run before 2026-12-18).
+    init: str | Path | None = None
 
     def __post_init__(self):
         if self.encoder not in ENCODERS:
@@ -296,11 +300,15 @@ def _torch_settings(threads: int | None):
         torch.set_num_threads(prev_threads)
 
 
-def build_policy(cfg: TrainConfig, image_size: tuple[int, int]) -> BCPolicy:
-    pcfg = PolicyConfig(encoder=cfg.encoder, image_size=tuple(image_size), head_hidden=cfg.head_hidden,
+def policy_config(cfg: TrainConfig, image_size: tuple[int, int]) -> PolicyConfig:
+    """The architecture a run trains (stored in its checkpoint as ``policy_config``)."""
+    return PolicyConfig(encoder=cfg.encoder, image_size=tuple(image_size), head_hidden=cfg.head_hidden,
                         conv_channels=cfg.conv_channels, conv_fc=cfg.conv_fc, proprio=cfg.proprio,
                         time_input=cfg.time_input, horizon=cfg.horizon)
-    return BCPolicy(pcfg, weights=cfg.weights)
+
+
+def build_policy(cfg: TrainConfig, image_size: tuple[int, int]) -> BCPolicy:
+    return BCPolicy(policy_config(cfg, image_size), weights=cfg.weights)
 
 
 def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
@@ -324,6 +332,10 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
             elif source is not None:
                 extras += list(source)
         data = load_training_data(cfg.data, cfg.aug, extras or None)
+    resuming = cfg.resume and ckpt_path.exists()
+    # A resumed run's own checkpoint already holds what init gave it; a bad init fails here, before the folder.
+    init_state = (_init_weights(Path(cfg.init), policy_config(cfg, data.image_size))
+                  if cfg.init is not None and not resuming else None)
     out.mkdir(parents=True, exist_ok=True)  # only once the inputs have been read: a bad one leaves no folder
 
     with _torch_settings(cfg.threads):
@@ -341,7 +353,11 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
         step, log = 0, []
         # keep="best-valid": the policy weights (the EMA's when on) at the lowest validation loss so far.
         best: dict | None = None
-        if cfg.resume and ckpt_path.exists():
+        if init_state is not None:
+            model.load_state_dict(init_state)
+            if ema is not None:
+                ema.module.load_state_dict(model.state_dict())
+        if resuming:
             try:
                 # On the CPU: the RNG states must stay CPU ByteTensors for set_rng_state (a CUDA map_location would
                 # move them), and load_state_dict moves the weights and the optimizer state to the model's device.
@@ -455,6 +471,24 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
                     save(step)
         save(step)
     return ckpt_path
+
+
+def _init_weights(path: Path, architecture: PolicyConfig) -> dict:
+    """The kept policy weights of the checkpoint ``path`` (``TrainConfig.init``), checked against this run's
+    ``architecture``; a CheckpointError naming the file and the first differing setting otherwise."""
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as err:  # whatever torch raises for a missing or bad file
+        raise CheckpointError(f"{path}: init: not a readable checkpoint ({type(err).__name__})") from err
+    if not isinstance(ckpt, dict) or "model" not in ckpt or "policy_config" not in ckpt:
+        raise CheckpointError(f"{path}: init: not a spartn policy checkpoint")
+    mine = json.loads(json.dumps(architecture.to_dict()))
+    theirs = json.loads(json.dumps(ckpt["policy_config"]))
+    for key in sorted(set(mine) | set(theirs)):
+        if mine.get(key) != theirs.get(key):
+            raise CheckpointError(f"{path}: init: policy_config.{key} is {theirs.get(key)!r}, this run's is "
+                                  f"{mine.get(key)!r}")
+    return ckpt["model"]
 
 
 def _check_resumable(ckpt: dict, cfg: TrainConfig, data=None) -> None:

@@ -117,6 +117,34 @@ def test_dagger_relabels_with_the_expert_that_collected_the_demos(tmp_path, sim_
         assert seen.pop() == want
 
 
+@pytest.mark.parametrize("warm", [False, True])
+def test_a_warm_started_round_fine_tunes_the_previous_rounds_policy(tmp_path, sim_demos, monkeypatch, warm):
+    """With ``warm_start`` round r trains from round r−1's checkpoint (round 1 from the init BC policy); without it
+    every round starts from a random initialisation. The option joins the resume identity only when on."""
+    import spartn.eval.dagger as dagger_mod
+
+    inits = []
+
+    def fake_train(tc):
+        inits.append(None if tc.init is None else Path(tc.init).name)
+        ckpt = Path(tc.out) / "checkpoint.pt"
+        ckpt.parent.mkdir(parents=True, exist_ok=True)
+        ckpt.write_bytes(b"")
+        return ckpt
+
+    monkeypatch.setattr(dagger_mod, "collect_relabels", lambda *a, **k: ([], []))
+    monkeypatch.setattr(dagger_mod, "write_demos", lambda path, demos, meta, valid_fraction: path)
+    monkeypatch.setattr("spartn.policy.train", fake_train)
+    monkeypatch.setattr("spartn.policy.Policy.load", staticmethod(lambda path: None))
+    (tmp_path / "bc.pt").write_bytes(b"")
+    cfg = DaggerConfig(data=sim_demos, out=tmp_path / "d", rounds=2, episodes_per_round=1, steps=1,
+                       init_policy=tmp_path / "bc.pt", warm_start=warm, quiet=True)
+    summary = dagger(cfg)
+    assert [r["round"] for r in summary["rounds"]] == [0, 1, 2]
+    assert inits == (["bc.pt", "checkpoint.pt"] if warm else [None, None])
+    assert ("warm_start" in cfg.to_dict()) == warm
+
+
 def test_a_killed_dagger_resumes_after_its_last_finished_round(tmp_path, sim_demos, monkeypatch):
     """A failure in round 2's rollouts keeps round 0 and 1; the rerun does round 2 only, and ends with what an
     uninterrupted run ends with (the same aggregate and the same final weights)."""
@@ -207,9 +235,11 @@ def test_the_cli_passes_the_recipe_and_refuses_a_bad_one(tmp_path, monkeypatch):
     monkeypatch.setattr(dagger_mod, "dagger", lambda cfg: seen.append(cfg) or {"rounds": [], "checkpoint": "c"})
     args = ["dagger", "--data", str(data), "--out", str(tmp_path / "d")]
     r = CliRunner().invoke(app, [*args, "--grad-clip", "0", "--keep", "last", "--ema", "0.9", "--lr-schedule",
-                                 "cosine"])
+                                 "cosine", "--warm-start"])
     assert r.exit_code == 0, r.output
     assert (seen[0].grad_clip, seen[0].keep, seen[0].ema, seen[0].lr_schedule) == (0.0, "last", 0.9, "cosine")
+    assert seen[0].warm_start
     r = CliRunner().invoke(app, [*args, "--keep", "best"])
     assert isinstance(r.exception, SpartnInputError) and "unknown keep 'best'" in str(r.exception)
     assert len(seen) == 1 and not (tmp_path / "d").exists()
+    assert CliRunner().invoke(app, args).exit_code == 0 and not seen[1].warm_start  # from scratch by default

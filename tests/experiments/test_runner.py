@@ -338,8 +338,8 @@ def test_the_close_mode_reaches_collect_and_eval_and_keys_only_runs_that_set_it(
 
 
 def test_the_dagger_labelling_window_reaches_the_dagger_job_and_reruns_only_dagger(tmp_path, monkeypatch):
-    """``--set dagger.label_steps=[6,12]`` is passed to DaggerConfig and retrains DAgger only; a
-    run that never sets it passes none (its DAgger key and config stay as before)."""
+    """``--set dagger.label_steps=[6,12]`` and ``--set dagger.warm_start=true`` are passed to DaggerConfig and
+    retrain DAgger only; a run that never sets them passes none (its DAgger key and config stay as before)."""
     import spartn.experiments.runner as runner_mod
     from spartn.eval.dagger import DaggerConfig
 
@@ -348,7 +348,8 @@ def test_the_dagger_labelling_window_reaches_the_dagger_job_and_reruns_only_dagg
     fake, windows = runner_mod._dagger_job, []
 
     def dagger_job(job):
-        windows.append(DaggerConfig(**{k: v for k, v in job.items() if not k.startswith("_")}).label_steps)
+        cfg = DaggerConfig(**{k: v for k, v in job.items() if not k.startswith("_")})
+        windows.append(cfg.label_steps if not cfg.warm_start else ("warm", cfg.label_steps))
         return fake(job)
 
     monkeypatch.setattr(runner_mod, "_dagger_job", dagger_job)
@@ -359,6 +360,11 @@ def test_the_dagger_labelling_window_reaches_the_dagger_job_and_reruns_only_dagg
     run_experiment("quick", tmp_path / "run", overrides=base + ["dagger.label_steps=[6, 12]"], quiet=True)
     assert windows == [None, (6, 12)]
     # (its evaluations follow the checkpoint's bytes, which this fake writes the same)
+    assert {c for c in calls if c[0] not in ("report", "eval")} == {("train", "dagger")}
+    calls.clear()
+    run_experiment("quick", tmp_path / "run", overrides=base + ["dagger.label_steps=[6, 12]",
+                                                                "dagger.warm_start=true"], quiet=True)
+    assert windows == [None, (6, 12), ("warm", (6, 12))]
     assert {c for c in calls if c[0] not in ("report", "eval")} == {("train", "dagger")}
 
 

@@ -24,6 +24,14 @@ def test_train_command_writes_a_loadable_checkpoint(tmp_path, demos_file):
     assert "checkpoint.pt" in result.output and "valid loss" in result.output
     assert Policy.load(out, threads=None).act(_blank()).shape == (7,)
     assert (out / "loss_curve.png").exists() and (out / "train_log.jsonl").exists()
+    # --init fine-tunes that checkpoint; one of another architecture is refused in one line, with no run folder.
+    result = runner.invoke(app, [*args[:4], str(tmp_path / "tuned"), *args[5:], "--init", str(out / "checkpoint.pt")])
+    assert result.exit_code == 0, result.output
+    assert json.loads((tmp_path / "tuned" / "config.json").read_text())["train"]["init"] == str(out / "checkpoint.pt")
+    result = runner.invoke(app, [*args[:4], str(tmp_path / "wide"), *args[5:], "--proprio",
+                                 "--init", str(out / "checkpoint.pt")])
+    assert result.exit_code != 0 and "init: policy_config.proprio" in str(result.exception)
+    assert not (tmp_path / "wide").exists()
 
 
 def _blank():

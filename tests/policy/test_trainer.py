@@ -236,3 +236,29 @@ def test_a_non_finite_loss_stops_training_at_the_next_record_without_a_checkpoin
     with pytest.raises(FloatingPointError, match=r"^BC loss became nan between steps 5 and 10$"):
         train(_config(demos_file, tmp_path / "run", steps=20, log_every=5, ckpt_every=5, eval_every=100))
     assert torch.load(tmp_path / "run" / "checkpoint.pt", weights_only=False)["step"] == 5
+
+
+def test_init_starts_from_a_checkpoints_weights_with_a_fresh_optimizer(tmp_path, demos_file):
+    """``init`` (DAgger's warm start): one step at a negligible learning rate leaves the parameters where the init
+    checkpoint's kept weights were, far from a random initialisation's; the run starts at step 0."""
+    trained = train(_config(demos_file, tmp_path / "a", steps=60))
+    a = _weights(trained)
+    warm = train(_config(demos_file, tmp_path / "b", steps=1, lr=1e-12, init=trained, keep="last"))
+    cold = train(_config(demos_file, tmp_path / "c", steps=1, lr=1e-12, keep="last"))
+    params = [name for name, _ in build_policy(_config(demos_file, tmp_path), (32, 32)).named_parameters()]
+    b, c = _weights(warm), _weights(cold)
+    assert all(torch.allclose(a[k], b[k], atol=1e-6) for k in params)
+    assert not all(torch.allclose(a[k], c[k], atol=1e-3) for k in params)
+    saved = torch.load(warm, weights_only=False)
+    assert saved["step"] == 1 and saved["train_config"]["init"] == str(trained)
+
+
+def test_init_refuses_a_checkpoint_of_another_architecture(tmp_path, demos_file):
+    from spartn.policy.inference import CheckpointError
+
+    other = train(_config(demos_file, tmp_path / "a", steps=2, conv_fc=(32, 16)))
+    with pytest.raises(CheckpointError, match=r"init: policy_config\.conv_fc"):
+        train(_config(demos_file, tmp_path / "b", steps=2, init=other))
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="junk.pt: init: not a readable checkpoint"):
+        train(_config(demos_file, tmp_path / "c", steps=2, init=tmp_path / "junk.pt"))
