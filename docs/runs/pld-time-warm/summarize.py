@@ -1,9 +1,10 @@
 """paper-lite-depth's BC, DART and DAgger with the remaining-time input off, and DAgger warm-started: per-seed
 success and paired CIs on both held-out sets.
 
-``python summarize.py PLD PLDNT PLDWS BCWARM``: PLD is paper-lite-depth (time input on, DAgger from scratch), PLDNT
-the same profile with ``train.time_input=false``, PLDWS the same as PLD with ``dagger.warm_start=true`` (its BC
-hard-linked from PLD), BCWARM bc_continued.py's output (PLD's BC fine-tuned twice on D alone; held-out OOD only).
+``python summarize.py PLD PLDNT PLDWS BCWARM BC6000``: PLD is paper-lite-depth (time input on, DAgger from scratch),
+PLDNT the same profile with ``train.time_input=false``, PLDWS the same as PLD with ``dagger.warm_start=true`` (its
+BC hard-linked from PLD), BCWARM bc_continued.py's output (PLD's BC fine-tuned twice on D alone; held-out OOD only),
+BC6000 bc_6000.sh's (BC trained straight for 6,000 steps; held-out OOD only).
 All share the demos, the policy seeds and the evaluation scenes, so every comparison is the runner's hierarchical
 paired bootstrap (seeds, then episodes).
 """
@@ -16,18 +17,19 @@ import numpy as np
 from spartn.experiments.stats import mean_se, paired_bootstrap
 
 SEEDS, SETS = (0, 1, 2, 3), ("heldout-ood", "heldout-id")
-pld, pldnt, pldws, bcwarm = (Path(p) for p in sys.argv[1:5])
+pld, pldnt, pldws, bcwarm, bc6000 = (Path(p) for p in sys.argv[1:6])
 #: each row's method folder (seed_<s>/<set>/results.json below it)
 ROWS = {"bc (time)": pld / "eval" / "bc", "dart (time)": pld / "eval" / "dart",
         "dagger (time)": pld / "eval" / "dagger",
         "bc (no time)": pldnt / "eval" / "bc", "dart (no time)": pldnt / "eval" / "dart",
         "dagger (no time)": pldnt / "eval" / "dagger", "dagger warm (time)": pldws / "eval" / "dagger",
-        "bc continued (time)": bcwarm}
+        "bc continued (time)": bcwarm, "bc 6000 steps (time)": bc6000}
 PAIRS = [("dart (time)", "bc (time)"), ("dagger (time)", "bc (time)"), ("dagger warm (time)", "bc (time)"),
          ("dart (no time)", "bc (no time)"), ("dagger (no time)", "bc (no time)"),
          ("bc (time)", "bc (no time)"), ("dart (time)", "dart (no time)"), ("dagger (time)", "dagger (no time)"),
          ("dagger warm (time)", "dagger (time)"), ("bc continued (time)", "bc (time)"),
-         ("dagger warm (time)", "bc continued (time)")]
+         ("dagger warm (time)", "bc continued (time)"), ("bc 6000 steps (time)", "bc (time)"),
+         ("dart (time)", "bc 6000 steps (time)"), ("dagger warm (time)", "bc 6000 steps (time)")]
 
 
 def outcomes(folder: Path, set_name: str, scenes: list) -> tuple[np.ndarray, list]:
