@@ -540,8 +540,8 @@ def run_experiment(
             **_recipe(tr),
             # explicit: a profile without it relabels every step, as runs before the window did (their keys)
             "label_steps": list(dg["label_steps"]) if dg.get("label_steps") is not None else None,
-            # only when the profile sets it (it keys the unit through dg): from scratch is DaggerConfig's default
-            **({"warm_start": bool(dg["warm_start"])} if "warm_start" in dg else {}),
+            # (the unit's key holds it through dg only when the profile sets it, so older runs keep their keys)
+            "warm_start": bool(dg.get("warm_start", False)),
         }
 
     timed("train", train_stage)

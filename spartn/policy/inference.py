@@ -41,12 +41,7 @@ class Policy:
             path = path / "checkpoint.pt"
         if not path.exists():
             raise FileNotFoundError(2, "no such file", str(path))
-        try:
-            ckpt = torch.load(path, map_location=device or "cpu", weights_only=False)
-        except Exception as err:  # torch raises pickle, zip, EOF or runtime errors for a file it cannot read
-            raise CheckpointError(f"{path}: not a readable checkpoint ({type(err).__name__})") from err
-        if not isinstance(ckpt, dict) or "policy_config" not in ckpt or "model" not in ckpt:
-            raise CheckpointError(f"{path}: not a spartn policy checkpoint")
+        ckpt = read_checkpoint(path, device)
         model = BCPolicy(PolicyConfig.from_dict(ckpt["policy_config"]))
         model.load_state_dict(ckpt["model"])
         return cls(model.to(device or "cpu"), np.asarray(ckpt["action_scale"]), path, threads)
@@ -90,3 +85,15 @@ class Policy:
         """
         T = None if T_world_ee is None else np.asarray(T_world_ee)[None]
         return self.predict(np.asarray(image)[None], T, None if step is None else np.asarray([step]))[0]
+
+
+def read_checkpoint(path: Path, device: str | None = None, role: str = "") -> dict:
+    """The dict of a spartn policy checkpoint (``policy_config`` and ``model`` at least), loaded onto ``device``;
+    a one-line CheckpointError naming ``path`` (and ``role``, e.g. ``"init: "``) for a file that is not one."""
+    try:
+        ckpt = torch.load(path, map_location=device or "cpu", weights_only=False)
+    except Exception as err:  # torch raises pickle, zip, EOF or runtime errors for a file it cannot read
+        raise CheckpointError(f"{path}: {role}not a readable checkpoint ({type(err).__name__})") from err
+    if not isinstance(ckpt, dict) or "policy_config" not in ckpt or "model" not in ckpt:
+        raise CheckpointError(f"{path}: {role}not a spartn policy checkpoint")
+    return ckpt

@@ -26,7 +26,7 @@ import torch.nn.functional as F
 from spartn.atomic import atomic_path, write_text
 from spartn.data import Demo
 from spartn.policy.data import MixedSampler, SampleSet, TrainingData, load_extra_demos, load_training_data
-from spartn.policy.inference import CheckpointError
+from spartn.policy.inference import CheckpointError, read_checkpoint
 from spartn.policy.losses import POSE_LOSSES, bc_loss
 from spartn.policy.model import ENCODERS, BCPolicy, PolicyConfig
 from spartn.progress import progress_bar
@@ -476,12 +476,7 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
 def _init_weights(path: Path, architecture: PolicyConfig) -> dict:
     """The kept policy weights of the checkpoint ``path`` (``TrainConfig.init``), checked against this run's
     ``architecture``; a CheckpointError naming the file and the first differing setting otherwise."""
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as err:  # whatever torch raises for a missing or bad file
-        raise CheckpointError(f"{path}: init: not a readable checkpoint ({type(err).__name__})") from err
-    if not isinstance(ckpt, dict) or "model" not in ckpt or "policy_config" not in ckpt:
-        raise CheckpointError(f"{path}: init: not a spartn policy checkpoint")
+    ckpt = read_checkpoint(path, role="init: ")
     mine = json.loads(json.dumps(architecture.to_dict()))
     theirs = json.loads(json.dumps(ckpt["policy_config"]))
     for key in sorted(set(mine) | set(theirs)):
@@ -500,9 +495,8 @@ def _check_resumable(ckpt: dict, cfg: TrainConfig, data=None) -> None:
         raise ValueError(f"--resume: the checkpoint was trained on other data ({d['original_samples']} original + "
                          f"{d['augmented_samples']} augmented samples, fingerprint {was}); this run has "
                          f"{len(data.original)} + {len(data.augmented)}, fingerprint {data.fingerprint()}")
+    new = cfg.to_dict()  # as the checkpoint stores its own: paths as strings, tuples as lists
     for key in ("encoder", "loss", "batch", "proprio", "time_input", "horizon", "seed", "ema", "lr_schedule",
-                "grad_clip", "keep"):
-        if key in old and old[key] != getattr(cfg, key) and not (
-            isinstance(old[key], list) and tuple(old[key]) == getattr(cfg, key)
-        ):
+                "grad_clip", "keep", "init"):
+        if key in old and old[key] != new[key]:
             raise ValueError(f"--resume: checkpoint has {key}={old[key]!r} but this run asks {getattr(cfg, key)!r}")

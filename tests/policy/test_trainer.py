@@ -251,6 +251,9 @@ def test_init_starts_from_a_checkpoints_weights_with_a_fresh_optimizer(tmp_path,
     assert not all(torch.allclose(a[k], c[k], atol=1e-3) for k in params)
     saved = torch.load(warm, weights_only=False)
     assert saved["step"] == 1 and saved["train_config"]["init"] == str(trained)
+    # a resume is of the run it came from: the same init, not another or none
+    with pytest.raises(ValueError, match="checkpoint has init="):
+        train(_config(demos_file, tmp_path / "b", steps=2, lr=1e-12, keep="last", resume=True))
 
 
 def test_init_refuses_a_checkpoint_of_another_architecture(tmp_path, demos_file):
