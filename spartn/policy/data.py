@@ -1,8 +1,11 @@
 """Training data for Algorithm 1 line 19: D (original) and D̃ (augmented), decoded into memory.
 
-Both sets are DESIGN §3 files read with :func:`spartn.data.load_demos` (validated). Images stay uint8
-tensors in memory (N×96×96×3 = 27 kB a sample, so 100k samples ≈ 2.8 GB), which makes sampling a
-mini-batch one gather. Mini-batches mix the two sets with equal probability (paper §3.4).
+Both sets are DESIGN §3 files read with :func:`spartn.data.load_demos` (validated). D's images stay uint8
+tensors in memory. D̃'s images stream from disk: they are decoded once, demo by demo, into an uncompressed
+``.npy`` beside the augmented file (:func:`augmented_images`) and memory-mapped, so a mini-batch is still one
+gather, the process's own memory no longer grows with D̃ (27 kB a 96² sample: the paper's 2.3M samples are
+62 GB), and training processes on one machine share its pages through the page cache. Mini-batches mix the two
+sets with equal probability (paper §3.4).
 
 Every sample also carries its step index t within its episode, for the optional remaining-time input
 (GA-DDPG's ``use_time``): a demonstration's or a DAgger rollout's own index, an augmented sample's
@@ -11,22 +14,27 @@ Every sample also carries its step index t within its episode, for the optional 
 
 from __future__ import annotations
 
+import hashlib
+import json
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import h5py
 import numpy as np
 import torch
 
+from spartn.atomic import atomic_path
 from spartn.data import DatasetError, Demo, load_demos, read_meta
+from spartn.data.schema import IMAGE_KEY
 
 
 @dataclass
 class SampleSet:
     """Flat tensors over every sample of a list of demos."""
 
-    images: torch.Tensor  # (N, H, W, 3) uint8
+    images: torch.Tensor | np.ndarray  # (N, H, W, 3) uint8; a read-only np.memmap for D̃ (augmented_images)
     actions: torch.Tensor  # (N, 7) float32, normalised
     T_world_ee: torch.Tensor  # (N, 4, 4) float32
     steps: torch.Tensor  # (N,) int64, step index within the episode (see :func:`demo_steps`)
@@ -50,8 +58,9 @@ class SampleSet:
     def take(self, index: torch.Tensor) -> SampleSet:
         """The samples at (B,) ``index``; numpy's gather (one memcpy per row) is ~10× torch's for uint8."""
         i = np.asarray(index, dtype=np.int64)
-        return SampleSet(*(torch.from_numpy(t.numpy()[i]) for t in (self.images, self.actions, self.T_world_ee,
-                                                                      self.steps)))
+        images = self.images if isinstance(self.images, np.ndarray) else self.images.numpy()
+        return SampleSet(torch.from_numpy(np.array(images[i])),
+                         *(torch.from_numpy(t.numpy()[i]) for t in (self.actions, self.T_world_ee, self.steps)))
 
 
 def demo_steps(demo: Demo) -> np.ndarray:
@@ -127,24 +136,75 @@ def load_training_data(
     size = _image_size(train) or _image_size(valid)
     if size is None:
         raise DatasetError(data, None, None, "no training samples")
-    aug_demos: list[Demo] = []
+    for d in train:
+        if len(d) and tuple(d.images.shape[1:3]) != size:
+            raise DatasetError(data, d.name, f"obs/{IMAGE_KEY}",
+                               f"image size {tuple(d.images.shape[1:3])} differs from the training set's {size}")
+    augmented = SampleSet.from_demos([], size)
     if aug is not None:
-        aug_demos, aug_meta = load_demos(aug, kind="augmented")
+        aug_demos, aug_meta = load_demos(aug, images=False, kind="augmented")
         _check_scale(aug, aug_meta.action_scale, scale)
-        aug_demos = [d for d in aug_demos if d.name not in valid_names]
-    for path, ds in ((data, train), (aug, aug_demos)):
-        for d in ds:
-            if len(d) and tuple(d.images.shape[1:3]) != size:
-                raise DatasetError(path, d.name, "obs/robot0_eye_in_hand_image",
-                                   f"image size {tuple(d.images.shape[1:3])} differs from the training set's {size}")
+        aug_demos = [d for d in aug_demos if d.name not in valid_names and len(d)]
+        if aug_demos:
+            poses = SampleSet.from_demos(aug_demos)  # images=False: (N, 0, 0, 3)
+            augmented = SampleSet(augmented_images(aug, [d.name for d in aug_demos], size), poses.actions,
+                                  poses.T_world_ee, poses.steps)
     return TrainingData(
         original=SampleSet.from_demos(train, size),
-        augmented=SampleSet.from_demos(aug_demos, size),
+        augmented=augmented,
         valid=SampleSet.from_demos(valid, size),
         action_scale=scale,
         image_size=size,
         load_seconds=time.perf_counter() - t0,
     )
+
+
+def augmented_images(path: str | Path, names: Sequence[str], size: tuple[int, int]) -> np.ndarray:
+    """The images of demos ``names`` of the §3 file ``path``, concatenated, as a read-only memory map.
+
+    They are decoded once, one demo at a time (memory bounded by the largest demo), into
+    ``<file>.images-<key>.npy`` beside the file and renamed into place when complete (:mod:`spartn.atomic`);
+    ``key`` hashes the file's size and mtime, ``names`` and ``size``, so a rewritten file or another selection
+    gets a new cache and older caches of the same file are removed. Later calls (another seed, a resume) map the
+    cache at once.
+
+    Raises:
+        DatasetError: a demo's images are not (n, H, W, 3) uint8 of ``size``, or the cache cannot be written
+            beside the file.
+    """
+    path = Path(path)
+    stat = path.stat()
+    key = hashlib.sha256(json.dumps([stat.st_size, stat.st_mtime_ns, list(names), list(size)]).encode())
+    cache = path.with_name(f"{path.name}.images-{key.hexdigest()[:16]}.npy")
+    if not cache.exists():
+        with h5py.File(path, "r") as f:
+            shapes = {}
+            for name in names:
+                ds = f["data"][name]["obs"][IMAGE_KEY]
+                if ds.ndim != 4 or ds.shape[3] != 3 or ds.dtype != np.uint8:
+                    raise DatasetError(path, name, f"obs/{IMAGE_KEY}",
+                                       f"images {ds.dtype} {tuple(ds.shape)}, not uint8 (n, H, W, 3)")
+                if tuple(ds.shape[1:3]) != tuple(size):
+                    raise DatasetError(path, name, f"obs/{IMAGE_KEY}",
+                                       f"image size {tuple(ds.shape[1:3])} differs from the training set's {size}")
+                shapes[name] = ds.shape[0]
+            try:
+                with atomic_path(cache, suffix=".npy") as tmp:
+                    out = np.lib.format.open_memmap(tmp, mode="w+", dtype=np.uint8,
+                                                    shape=(sum(shapes.values()), *size, 3))
+                    start = 0
+                    for name, n in shapes.items():
+                        f["data"][name]["obs"][IMAGE_KEY].read_direct(out, dest_sel=np.s_[start:start + n])
+                        start += n
+                    out.flush()
+                    del out
+            except OSError as err:
+                raise DatasetError(path, None, f"obs/{IMAGE_KEY}", f"cannot write the decoded image cache {cache.name} "
+                                   f"beside the file ({err.strerror or err})") from None
+        for old in path.parent.glob(f"{path.name}.images-*.npy"):
+            if old != cache:
+                old.unlink(missing_ok=True)
+    return np.load(cache, mmap_mode="r")
 
 
 def load_extra_demos(path: str | Path, data: str | Path) -> list[Demo]:

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
 
-from spartn.data import DatasetError, DatasetMeta, read_meta, write_demos
+from spartn.data import DatasetError, DatasetMeta, load_demos, read_meta, write_demos
 from spartn.policy.data import MixedSampler, load_training_data
 from tests.policy.synthetic import camera, synthetic_demos, write_synthetic
 
@@ -92,3 +94,44 @@ def test_extra_file_joins_and_must_share_action_scale(tmp_path, demos_file):
     bad = write_demos(tmp_path / "bad.hdf5", synthetic_demos(1, 3, seed=2), meta)
     with pytest.raises(DatasetError, match="action_scale"):
         load_training_data(demos_file, extra=bad)
+
+
+def test_augmented_images_stream_from_a_memory_mapped_cache(tmp_path, demos_file):
+    aug = write_synthetic(tmp_path / "aug.hdf5", n_demos=4, steps=5, seed=9, augmented=True)
+    data = load_training_data(demos_file, aug)
+    images = data.augmented.images
+    assert isinstance(images, np.memmap) and not images.flags.writeable
+    # every training demo's images, in file order; the validation demo's views (demo_3) are left out
+    demos, _ = load_demos(aug, names=["demo_0", "demo_1", "demo_2"])
+    np.testing.assert_array_equal(np.asarray(images), np.concatenate([d.images for d in demos]))
+    caches = list(tmp_path.glob("aug.hdf5.images-*.npy"))
+    assert caches == [Path(images.filename)]
+    # a batch's rows are the file's samples: images, actions and poses from one index
+    idx = torch.tensor([14, 0, 7, 7, 3])
+    batch = data.augmented.take(idx)
+    assert batch.images.dtype == torch.uint8
+    np.testing.assert_array_equal(batch.images.numpy(), np.concatenate([d.images for d in demos])[idx.numpy()])
+    np.testing.assert_array_equal(batch.actions.numpy(), data.augmented.actions.numpy()[idx.numpy()])
+    # another load (a second seed, a resume) maps the same cache without decoding again
+    stamp = caches[0].stat().st_mtime_ns
+    assert Path(load_training_data(demos_file, aug).augmented.images.filename) == caches[0]
+    assert caches[0].stat().st_mtime_ns == stamp
+    # a rewritten augmented file gets a fresh cache, and the stale one goes
+    aug = write_synthetic(tmp_path / "aug.hdf5", n_demos=4, steps=5, seed=10, augmented=True)
+    fresh = load_training_data(demos_file, aug).augmented.images
+    demos, _ = load_demos(aug, names=["demo_0", "demo_1", "demo_2"])
+    np.testing.assert_array_equal(np.asarray(fresh), np.concatenate([d.images for d in demos]))
+    assert list(tmp_path.glob("aug.hdf5.images-*.npy")) == [Path(fresh.filename)] != caches
+    assert not list(tmp_path.glob("*.tmp-*"))
+
+
+def test_an_unwritable_cache_folder_is_one_line(tmp_path, demos_file, monkeypatch):
+    aug = write_synthetic(tmp_path / "aug.hdf5", n_demos=2, steps=3, seed=1, augmented=True)
+
+    def refuse(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(np.lib.format, "open_memmap", refuse)
+    with pytest.raises(DatasetError, match=r"aug.hdf5.*cannot write the decoded image cache .*Permission denied"):
+        load_training_data(demos_file, aug)
+    assert not list(tmp_path.glob("aug.hdf5.images-*"))
