@@ -152,6 +152,34 @@ def bench_policy_cmd(
                    f"({r['train_threads']} threads); loader {r['loader_samples_per_s']:.0f} samples/s")
 
 
+@bench_app.command("memory")
+def bench_memory_cmd(
+    multiples: Annotated[str, typer.Option(help="Augmented-set sizes, as multiples of --base-samples.")] = "1,10",
+    base_samples: Annotated[int, typer.Option(min=100, help="Augmented samples at multiple 1.")] = 2000,
+    image_size: Annotated[int, typer.Option(min=8, help="Square image size.")] = 96,
+    steps: Annotated[int, typer.Option(min=1, help="BC steps trained per size.")] = 30,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+):
+    """Training memory (heap, mapped file pages, peak) against the augmented set's size: D̃ streams from disk."""
+    from spartn.bench.memory import bench_memory
+
+    try:
+        ms = [int(m) for m in multiples.split(",")]
+        if not ms or min(ms) < 1:
+            raise ValueError
+    except ValueError:
+        raise SpartnInputError(f"--multiples {multiples!r}: positive integers, e.g. 1,10") from None
+    r = bench_memory(ms, base_samples, image_size, steps)
+    if as_json:
+        typer.echo(json.dumps(r))
+        return
+    for row in r["rows"]:
+        a, t = row["after_load"], row["after_train"]
+        typer.echo(f"x{row['multiple']}: {row['augmented_samples']} augmented samples ({row['images_mb']:.0f} MiB "
+                   f"of images); after {r['train_steps']} steps heap (RssAnon) {t['RssAnon']:.0f} MiB, cache pages "
+                   f"{t['CacheRss']:.0f} MiB, peak RSS {t['VmHWM']:.0f} MiB; load {a['seconds']:.1f} s")
+
+
 @bench_app.command("scan")
 def bench_scan_cmd(
     ks: Annotated[str, typer.Option("--k", help="Scan sizes K to compare, e.g. 0,5,10,15,25.")] = "0,5,10,15,25",
