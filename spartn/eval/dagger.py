@@ -72,6 +72,8 @@ class DaggerConfig:
     #: random initialisation: GA-DDPG trains one network online as the aggregate grows, and the DAgger policy of a
     #: seed stays the descendant of that seed's BC policy. False: Ross et al.'s retraining from scratch.
     warm_start: bool = False
+    #: pretrained ResNet-18 weights for every (re)training (``TrainConfig.weights``); None: from scratch.
+    weights: str | Path | None = None
     #: torch device of every (re)training (:class:`spartn.policy.TrainConfig`); rollouts run the policy on the CPU,
     #: one frame a step beside the simulator.
     device: str | None = None
@@ -99,7 +101,7 @@ class DaggerConfig:
                            batch=self.batch, lr=self.lr, ema=self.ema, lr_schedule=self.lr_schedule,
                            grad_clip=self.grad_clip, keep=self.keep, seed=self.seed, quiet=self.quiet, extra=extra,
                            ckpt_every=max(self.steps, 1), time_input=self.time_input, horizon=self.horizon,
-                           device=self.device, threads=self.threads, init=init)
+                           device=self.device, threads=self.threads, init=init, weights=self.weights)
 
     def to_dict(self) -> dict:
         d = {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(self).items()}
@@ -109,6 +111,8 @@ class DaggerConfig:
             d["label_steps"] = list(d["label_steps"])
         if not d["warm_start"]:  # neither do runs made before the warm start existed
             del d["warm_start"]
+        if d["weights"] is None:  # nor runs made before pretrained weights could be passed
+            del d["weights"]
         return d
 
 

@@ -46,7 +46,7 @@ OPTIONAL_KEYS = {
     "eval": ("episodes",),
     "nerf": ("device", "scan"),
     "augment": ("label", "label_k"),
-    "train": ("device", "ema", "lr_schedule", "grad_clip", "keep"),
+    "train": ("device", "ema", "lr_schedule", "grad_clip", "keep", "weights"),
     "resources": ("nerf", "augment", "train", "dagger", "eval"),
 }
 

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from spartn.atomic import write_text
+from spartn.errors import SpartnInputError
 from spartn.experiments.cache import file_digest, marked_checkpoint
 from spartn.experiments.config import load_profile
 
@@ -176,7 +177,27 @@ def _recipe(tr: dict) -> dict:
     out["keep"] = str(tr.get("keep", TrainConfig.keep))
     if tr.get("time_input"):
         out.update(time_input=True, horizon=int(tr.get("horizon", 20)))
+    if tr.get("weights"):
+        if tr.get("encoder", "conv") != "resnet18":
+            raise SpartnInputError(f"train.weights is for train.encoder = \"resnet18\" (this profile's is "
+                                   f"{tr.get('encoder', 'conv')!r}, which trains from scratch)")
+        out["weights"] = pretrained_weights(tr["weights"])
     return out
+
+
+def pretrained_weights(path) -> str:
+    """``train.weights`` as the absolute path every job (a pool worker, a Ray task) opens; it must exist now, not
+    fail in the first training an hour in. A policy's cache key also holds the file's digest
+    (:func:`_weights_digest`), so other weights under the same name retrain."""
+    p = Path(path).expanduser().resolve()
+    if not p.is_file():
+        raise SpartnInputError(f"train.weights {str(path)!r}: no such file ({p})")
+    return str(p)
+
+
+def _weights_digest(recipe: dict) -> dict:
+    """``{"weights_sha256": ...}`` of a recipe with pretrained weights, else ``{}`` (keys of runs without them stay)."""
+    return {"weights_sha256": file_digest(recipe["weights"])} if recipe.get("weights") else {}
 
 
 def trials_per_object(ev: dict, n_objects: int) -> int:
@@ -274,6 +295,7 @@ def run_experiment(
     bad = set(force) - set(STAGES)
     if bad:
         raise ValueError(f"--force {sorted(bad)}: stages are {', '.join(STAGES)}")
+    _recipe(config["train"])  # a bad train.weights fails now, before any output, not at the train stage hours later
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     write_text(out / "config.json", json.dumps(config, indent=2))
@@ -483,7 +505,7 @@ def run_experiment(
                 }
                 aug_key = _augment_key(aug_cfg, m.synthesizer) if aug else None
                 paths = {k: os.path.relpath(job[k], out) if job[k] else None for k in ("data", "aug", "out")}
-                key = {"job": {**job, **paths}, "collect": col_key, "augment": aug_key}
+                key = {"job": {**job, **paths}, "collect": col_key, "augment": aug_key, **_weights_digest(job)}
                 legacy = {"job": job, "collect": col_key, "augment": aug_key}
                 if m.synthesizer == "nerf":
                     # The NeRF set is made from the fields: their settings decide this policy's data too. (No
@@ -514,8 +536,9 @@ def run_experiment(
     def _dagger_job_for(m: Method, seed: int) -> dict | None:
         """The DAgger job of one seed, or None when cached."""
         unit = policy_dir(m, seed)
-        key = {"dagger": dg, "train": _keyed({**tr, **_recipe(tr)}, train_device), "collect": col_key, "seed": seed,
-               "sim_code": sim_code}
+        recipe = _recipe(tr)
+        key = {"dagger": dg, "train": _keyed({**tr, **recipe}, train_device), "collect": col_key, "seed": seed,
+               "sim_code": sim_code, **_weights_digest(recipe)}
         if cache.done("train", unit, key) is not None:
             return None
         # Round 0 of DAgger is the plain BC policy of the same seed when this run trained one.
@@ -537,7 +560,7 @@ def run_experiment(
             "seed": int(seed),
             "init_policy": init,
             "quiet": True,
-            **_recipe(tr),
+            **recipe,
             # explicit: a profile without it relabels every step, as runs before the window did (their keys)
             "label_steps": list(dg["label_steps"]) if dg.get("label_steps") is not None else None,
             # (the unit's key holds it through dg only when the profile sets it, so older runs keep their keys)

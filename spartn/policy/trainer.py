@@ -127,7 +127,12 @@ class TrainConfig:
 
     @property
     def freeze_steps(self) -> int:
-        return int(round(self.freeze_fraction * self.steps)) if self.encoder == "resnet18" else 0
+        """Steps the encoder stays frozen: freeze-then-train (App. C.1) protects *pretrained* ResNet-18 features
+        from the randomly initialised head's first gradients, so it applies only with ``weights``; a ResNet-18
+        trained from scratch (no weights can be downloaded here) trains whole from step 0."""
+        if self.encoder != "resnet18" or not self.weights:
+            return 0
+        return int(round(self.freeze_fraction * self.steps))
 
 
 class ImageAugment:

@@ -167,3 +167,39 @@ def test_capped_failures_split_failed_episodes_by_kind(tmp_path):
     assert capped == {"bc": {"heldout-ood": pytest.approx(4 / 6)}}
     md = "\n".join(diagnostics_markdown(capped, {}, methods, ["heldout-ood"], "dart.hdf5"))
     assert "| bc | 67 % | — | — | — |" in md and "| spartn | — |" in md
+
+
+def test_pretrained_weights_reach_every_training_job_and_key_it(tmp_path, monkeypatch):
+    from spartn.errors import SpartnInputError
+    from spartn.eval.dagger import DaggerConfig
+    from spartn.experiments.runner import _recipe, _weights_digest
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "w.pth").write_bytes(b"weights v1")
+    config = load_profile("paper", ["train.weights=w.pth"])
+    recipe = _recipe(config["train"])
+    # an absolute path: a pool worker or a Ray task opens it from its own working directory
+    assert recipe["weights"] == str(tmp_path / "w.pth")
+    digest = _weights_digest(recipe)
+    (tmp_path / "w.pth").write_bytes(b"weights v2")  # other weights under the same name: another key
+    assert _weights_digest(recipe) != digest and set(digest) == {"weights_sha256"}
+    # without weights nothing is added, so the keys of runs made before the option stay
+    assert "weights" not in _recipe(load_profile("paper")["train"]) and _weights_digest({}) == {}
+    with pytest.raises(SpartnInputError, match=r"train.weights 'missing.pth': no such file"):
+        _recipe(load_profile("paper", ["train.weights=missing.pth"])["train"])
+    with pytest.raises(SpartnInputError, match=r"train.weights is for train.encoder = \"resnet18\".*'conv'"):
+        _recipe(load_profile("paper-lite", ["train.weights=w.pth"])["train"])
+    # DAgger's retrainings get them too; its resume identity without them is unchanged
+    dagger = DaggerConfig(data=tmp_path / "d.hdf5", out=tmp_path / "dg", encoder="resnet18", weights=recipe["weights"])
+    assert dagger.train_config(tmp_path / "round_1").weights == recipe["weights"]
+    assert dagger.to_dict()["weights"] == recipe["weights"]
+    assert "weights" not in DaggerConfig(data=tmp_path / "d.hdf5").to_dict()
+
+
+def test_a_missing_weights_file_stops_the_experiment_before_any_output(tmp_path):
+    from spartn.errors import SpartnInputError
+    from spartn.experiments.runner import run_experiment
+
+    with pytest.raises(SpartnInputError, match="no such file"):
+        run_experiment("paper", tmp_path / "run", overrides=["train.weights=" + str(tmp_path / "none.pth")])
+    assert not (tmp_path / "run").exists()

@@ -134,7 +134,14 @@ def test_outputs_and_checkpoint_contents(tmp_path, demos_file):
 
 
 def test_resnet18_encoder_frozen_then_trained(tmp_path, demos_file):
-    cfg = _config(demos_file, tmp_path / "frozen", encoder="resnet18", steps=3, freeze_fraction=0.99, batch=4)
+    from torchvision.models import resnet18
+
+    torch.manual_seed(123)
+    weights = tmp_path / "resnet18.pth"  # stands in for local ImageNet weights
+    torch.save(resnet18(weights=None).state_dict(), weights)
+    cfg = _config(demos_file, tmp_path / "frozen", encoder="resnet18", steps=3, freeze_fraction=0.99, batch=4,
+                  weights=weights)
+    assert cfg.freeze_steps == 3
     torch.manual_seed(cfg.seed)
     init = build_policy(cfg, (32, 32)).state_dict()
     frozen = _weights(train(cfg))
@@ -143,8 +150,19 @@ def test_resnet18_encoder_frozen_then_trained(tmp_path, demos_file):
     assert all(torch.equal(init[k], frozen[k]) for k in enc)  # batch-norm statistics included
     assert not all(torch.equal(init[k], frozen[k]) for k in head)
     trained = _weights(train(_config(demos_file, tmp_path / "free", encoder="resnet18", steps=3,
-                                     freeze_fraction=0.0, batch=4)))
+                                     freeze_fraction=0.0, batch=4, weights=weights)))
     assert not all(torch.equal(init[k], trained[k]) for k in enc)
+
+
+def test_resnet18_from_scratch_is_never_frozen(tmp_path, demos_file):
+    """Freeze-then-train protects pretrained features; a random encoder frozen for 20 % of the steps only idles."""
+    cfg = _config(demos_file, tmp_path / "scratch", encoder="resnet18", steps=3, freeze_fraction=0.99, batch=4)
+    assert cfg.freeze_steps == 0
+    torch.manual_seed(cfg.seed)
+    init = build_policy(cfg, (32, 32)).state_dict()
+    trained = _weights(train(cfg))
+    enc = [k for k in init if k.startswith("encoder.") and init[k].is_floating_point()]
+    assert not any(torch.equal(init[k], trained[k]) for k in enc if k.endswith("conv1.weight"))
 
 
 def test_bad_config_is_rejected(demos_file):
