@@ -295,7 +295,8 @@ def run_experiment(
     bad = set(force) - set(STAGES)
     if bad:
         raise ValueError(f"--force {sorted(bad)}: stages are {', '.join(STAGES)}")
-    _recipe(config["train"])  # a bad train.weights fails now, before any output, not at the train stage hours later
+    # A bad train.weights fails now, before any output, not at the train stage hours later; the file is hashed once.
+    weights_key = _weights_digest(_recipe(config["train"]))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     write_text(out / "config.json", json.dumps(config, indent=2))
@@ -505,7 +506,7 @@ def run_experiment(
                 }
                 aug_key = _augment_key(aug_cfg, m.synthesizer) if aug else None
                 paths = {k: os.path.relpath(job[k], out) if job[k] else None for k in ("data", "aug", "out")}
-                key = {"job": {**job, **paths}, "collect": col_key, "augment": aug_key, **_weights_digest(job)}
+                key = {"job": {**job, **paths}, "collect": col_key, "augment": aug_key, **weights_key}
                 legacy = {"job": job, "collect": col_key, "augment": aug_key}
                 if m.synthesizer == "nerf":
                     # The NeRF set is made from the fields: their settings decide this policy's data too. (No
@@ -538,7 +539,7 @@ def run_experiment(
         unit = policy_dir(m, seed)
         recipe = _recipe(tr)
         key = {"dagger": dg, "train": _keyed({**tr, **recipe}, train_device), "collect": col_key, "seed": seed,
-               "sim_code": sim_code, **_weights_digest(recipe)}
+               "sim_code": sim_code, **weights_key}
         if cache.done("train", unit, key) is not None:
             return None
         # Round 0 of DAgger is the plain BC policy of the same seed when this run trained one.

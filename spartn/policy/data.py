@@ -1,4 +1,4 @@
-"""Training data for Algorithm 1 line 19: D (original) and D̃ (augmented), decoded into memory.
+"""Training data for Algorithm 1 line 19: D (original) decoded into memory, D̃ (augmented) memory-mapped.
 
 Both sets are DESIGN §3 files read with :func:`spartn.data.load_demos` (validated). D's images stay uint8
 tensors in memory. D̃'s images stream from disk: they are decoded once, demo by demo, into an uncompressed
@@ -59,7 +59,7 @@ class SampleSet:
         """The samples at (B,) ``index``; numpy's gather (one memcpy per row) is ~10× torch's for uint8."""
         i = np.asarray(index, dtype=np.int64)
         images = self.images if isinstance(self.images, np.ndarray) else self.images.numpy()
-        return SampleSet(torch.from_numpy(np.array(images[i])),
+        return SampleSet(torch.from_numpy(np.asarray(images[i])),  # fancy indexing copied the rows already
                          *(torch.from_numpy(t.numpy()[i]) for t in (self.actions, self.T_world_ee, self.steps)))
 
 
@@ -137,9 +137,8 @@ def load_training_data(
     if size is None:
         raise DatasetError(data, None, None, "no training samples")
     for d in train:
-        if len(d) and tuple(d.images.shape[1:3]) != size:
-            raise DatasetError(data, d.name, f"obs/{IMAGE_KEY}",
-                               f"image size {tuple(d.images.shape[1:3])} differs from the training set's {size}")
+        if len(d):
+            _check_image_size(data, d.name, d.images.shape, size)
     augmented = SampleSet.from_demos([], size)
     if aug is not None:
         aug_demos, aug_meta = load_demos(aug, images=False, kind="augmented")
@@ -157,6 +156,12 @@ def load_training_data(
         image_size=size,
         load_seconds=time.perf_counter() - t0,
     )
+
+
+def _check_image_size(path, name: str, shape, size: tuple[int, int]) -> None:
+    if tuple(shape[1:3]) != tuple(size):
+        raise DatasetError(path, name, f"obs/{IMAGE_KEY}",
+                           f"image size {tuple(shape[1:3])} differs from the training set's {size}")
 
 
 def augmented_images(path: str | Path, names: Sequence[str], size: tuple[int, int]) -> np.ndarray:
@@ -184,9 +189,7 @@ def augmented_images(path: str | Path, names: Sequence[str], size: tuple[int, in
                 if ds.ndim != 4 or ds.shape[3] != 3 or ds.dtype != np.uint8:
                     raise DatasetError(path, name, f"obs/{IMAGE_KEY}",
                                        f"images {ds.dtype} {tuple(ds.shape)}, not uint8 (n, H, W, 3)")
-                if tuple(ds.shape[1:3]) != tuple(size):
-                    raise DatasetError(path, name, f"obs/{IMAGE_KEY}",
-                                       f"image size {tuple(ds.shape[1:3])} differs from the training set's {size}")
+                _check_image_size(path, name, ds.shape, size)
                 shapes[name] = ds.shape[0]
             try:
                 with atomic_path(cache, suffix=".npy") as tmp:
