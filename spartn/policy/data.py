@@ -25,7 +25,7 @@ import h5py
 import numpy as np
 import torch
 
-from spartn.atomic import atomic_path
+from spartn.atomic import atomic_path, sweep_stale
 from spartn.data import DatasetError, Demo, load_demos, read_meta
 from spartn.data.schema import IMAGE_KEY
 
@@ -182,6 +182,7 @@ def augmented_images(path: str | Path, names: Sequence[str], size: tuple[int, in
     key = hashlib.sha256(json.dumps([stat.st_size, stat.st_mtime_ns, list(names), list(size)]).encode())
     cache = path.with_name(f"{path.name}.images-{key.hexdigest()[:16]}.npy")
     if not cache.exists():
+        sweep_stale(target=cache)  # a decode killed part-way left its temp file (as large as the cache) here
         with h5py.File(path, "r") as f:
             shapes = {}
             for name in names:

@@ -125,6 +125,22 @@ def test_augmented_images_stream_from_a_memory_mapped_cache(tmp_path, demos_file
     assert not list(tmp_path.glob("*.tmp-*"))
 
 
+def test_a_decode_killed_part_way_leaves_no_temp_file_behind(tmp_path, demos_file):
+    from spartn.atomic import temp_path
+    from tests.test_atomic import dead_pid
+
+    aug = write_synthetic(tmp_path / "aug.hdf5", n_demos=4, steps=5, seed=9, augmented=True)
+    images = load_training_data(demos_file, aug).augmented.images
+    cache = Path(images.filename)
+    del images
+    cache.unlink()
+    host = temp_path(cache).name.rsplit("-", 1)[0]  # "<cache>.tmp-<host>"
+    stale = tmp_path / f"{host}-{dead_pid()}.npy"  # what kill -9 during the decode leaves
+    stale.write_bytes(b"half a cache")
+    again = load_training_data(demos_file, aug).augmented.images
+    assert Path(again.filename) == cache and not stale.exists()
+
+
 def test_an_unwritable_cache_folder_is_one_line(tmp_path, demos_file, monkeypatch):
     aug = write_synthetic(tmp_path / "aug.hdf5", n_demos=2, steps=3, seed=1, augmented=True)
 
