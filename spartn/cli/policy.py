@@ -18,7 +18,9 @@ EmaOption = Annotated[float, typer.Option(help="EMA decay of the weights per ste
 LrScheduleOption = Annotated[str, typer.Option(help="constant | cosine (decays to 0 at --steps).")]
 GradClipOption = Annotated[float, typer.Option(help="Largest global gradient norm of a step (0 = no clipping).")]
 KeepOption = Annotated[str, typer.Option(help="The policy's weights: best-valid (lowest validation loss of the "
-                                         "checks every 250 steps and at the end) | last.")]
+                                         "checks every 250 steps and at the end) | last | last-stable (the last "
+                                         "check whose training loss since the one before is within 2x the lowest "
+                                         "such loss: the last weights unless a loss spike has not healed).")]
 
 
 @app.command("train")

@@ -34,7 +34,12 @@ from spartn.progress import progress_bar
 CHECKPOINT_NAME = "checkpoint.pt"
 CHECKPOINT_FORMAT = "spartn-policy/1"
 LR_SCHEDULES = ("constant", "cosine")
-KEEP = ("last", "best-valid")
+KEEP = ("last", "best-valid", "last-stable")
+#: keep="last-stable": a validation check's weights are stable when the mean training loss since the previous check
+#: is at most this multiple of the lowest such mean so far. In pl10d's eight 6,000-step runs the ratio of a check
+#: without a spike stayed at or below 1.8; the one spike (DART seed 1, step 5,300) put its next checks at 207, 6.3
+#: and 3.5 (docs/results.md).
+STABLE_FACTOR = 2.0
 
 
 @dataclass
@@ -89,7 +94,10 @@ class TrainConfig:
     #: Which weights the checkpoint's policy is: "last" (the final step's, App. D.1 and every run before 2026-12-18)
     #: or "best-valid" (those of the validation check, every ``eval_every`` steps and at the end, with the lowest
     #: validation loss on D's held-out demos: a late loss spike cannot end up in the policy). Without a
-    #: validation split, "best-valid" keeps the last weights.
+    #: validation split, "best-valid" keeps the last weights. "last-stable": the weights of the last check whose
+    #: training loss since the previous check is within STABLE_FACTOR of the lowest such loss so far, i.e. the last
+    #: weights unless a loss spike has not yet healed. It needs no validation split: at 10 demos that split is one
+    #: demo, whose loss is flat noise, and best-valid picked steps from 750 to 5,500 of 6,000 (docs/results.md).
     keep: str = "best-valid"
     #: Start from this policy checkpoint's weights (the kept ones) instead of a random initialisation, with a fresh
     #: optimizer and step 0: DAgger's warm start (:class:`spartn.eval.dagger.DaggerConfig`). Its architecture must
@@ -356,8 +364,11 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
         scale = torch.as_tensor(data.action_scale, dtype=torch.float32, device=device)
         augment = ImageAugment(data.image_size) if cfg.image_aug else None
         step, log = 0, []
-        # keep="best-valid": the policy weights (the EMA's when on) at the lowest validation loss so far.
+        # keep="best-valid": the policy weights (the EMA's when on) at the lowest validation loss so far;
+        # keep="last-stable": those of the last check whose training-loss window was within STABLE_FACTOR of the floor.
         best: dict | None = None
+        # last-stable's state: the lowest window mean so far, and the running sum of the current window.
+        stable = {"floor": math.inf, "sum": 0.0, "n": 0}
         if init_state is not None:
             model.load_state_dict(init_state)
             if ema is not None:
@@ -384,6 +395,7 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
             step, log = int(ckpt["step"]), list(ckpt.get("log", []))
             if "best" in ckpt:
                 best = ckpt["best"]
+            stable.update(ckpt.get("stable", {}))
         write_text(out / "config.json", json.dumps({"train": cfg.to_dict(), "policy": model.config.to_dict(),
                                                      "data": data.summary()}, indent=2))
 
@@ -391,7 +403,7 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
             return (ema.module if ema is not None else model).state_dict()
 
         def save(step_now: int) -> None:
-            selected = best is not None and cfg.keep == "best-valid"
+            selected = best is not None and cfg.keep != "last"
             kept = best["model"] if selected else policy_weights()
             _atomic_save({
                 "format": CHECKPOINT_FORMAT,
@@ -399,13 +411,17 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
                 "train_config": cfg.to_dict(),
                 "action_scale": np.asarray(data.action_scale, dtype=np.float64).tolist(),
                 "image_size": list(data.image_size),
-                # The policy is the weight average when EMA is on, and with keep="best-valid" those weights at the
-                # lowest validation loss; the training state is kept beside it to resume.
+                # The policy is the weight average when EMA is on, with keep="best-valid" those weights at the
+                # lowest validation loss, with keep="last-stable" at the last stable check; the training state is
+                # kept beside it to resume.
                 "model": kept,
                 **({"raw_model": model.state_dict()} if ema is not None or selected else {}),
                 "kept_step": best["step"] if selected else step_now,
                 **({"ema": ema.state_dict()} if ema is not None else {}),
                 **({"best": best} if best is not None else {}),
+                "stable": dict(stable),
+                # The running sums of the record in progress: a resumed run's next record averages the same steps.
+                "pending": {"sums": sums.tolist(), **run},
                 **({"scheduler": scheduler.state_dict()} if scheduler is not None else {}),
                 "optimizer": optimizer.state_dict(),
                 "sampler": sampler.state_dict(),
@@ -424,6 +440,9 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
         # checkpoints, where the sums are read and checked for a loss that stopped being finite.
         sums = torch.zeros(3, dtype=torch.float64, device=device)
         run = {"aug_fraction": 0.0, "n": 0, "since": step}
+        if resuming and "pending" in ckpt:
+            sums += torch.tensor(ckpt["pending"]["sums"], dtype=torch.float64, device=device)
+            run.update({k: ckpt["pending"][k] for k in run})
 
         def check_finite(step_now: int, values) -> None:
             if not all(math.isfinite(v) for v in values):
@@ -451,6 +470,8 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
                 if step % cfg.log_every == 0 or step == cfg.steps:
                     values = sums.tolist()
                     check_finite(step, values)
+                    stable["sum"] += values[0]
+                    stable["n"] += run["n"]
                     # Training losses are means over the steps since the previous record.
                     record = {"step": step, **{k: v / run["n"] for k, v in zip(("loss", "pose", "gripper"), values,
                                                                                 strict=True)},
@@ -466,6 +487,12 @@ def train(config: TrainConfig, extra: str | Path | Sequence[Demo] | None = None,
                             if cfg.keep == "best-valid" and (best is None or v["loss"] < best["valid_loss"]):
                                 weights = {k: t.detach().clone() for k, t in policy_weights().items()}
                                 best = {"step": step, "valid_loss": v["loss"], "model": weights}
+                        window = stable["sum"] / stable["n"]
+                        stable.update(floor=min(stable["floor"], window), sum=0.0, n=0)
+                        record["window_loss"] = window
+                        if cfg.keep == "last-stable" and window <= STABLE_FACTOR * stable["floor"]:
+                            weights = {k: t.detach().clone() for k, t in policy_weights().items()}
+                            best = {"step": step, "window_loss": window, "model": weights}
                     log.append(record)
                     bar.update(task, status=f"loss {record['loss']:.4f}")
                     sums.zero_()

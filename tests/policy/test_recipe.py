@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from spartn.policy import TrainConfig, train
+from spartn.policy.trainer import _batch_loss as _REAL_BATCH_LOSS
 from tests.policy.synthetic import SMALL_NET
 
 
@@ -152,3 +153,79 @@ def test_resume_keeps_the_best_weights_found_before_the_kill(tmp_path, demos_fil
     for k in full["model"]:
         assert torch.equal(full["model"][k], resumed["model"][k]), k
         assert torch.equal(full["raw_model"][k], resumed["raw_model"][k]), k
+
+
+def _spike_at(monkeypatch, spike_steps, factor=1e4):
+    """Multiply the training loss (and so its gradient) of the given 1-based training steps by ``factor``: a loss
+    spike as a bad batch makes one. Validation batches (eval mode) are left alone."""
+    import spartn.policy.trainer as trainer
+
+    real = _REAL_BATCH_LOSS  # not trainer's attribute: an earlier _spike_at may have replaced it
+    seen = {"n": 0}
+
+    def spiky(model, *a, **kw):
+        loss, parts = real(model, *a, **kw)
+        if not model.training:
+            return loss, parts
+        seen["n"] += 1
+        if seen["n"] in spike_steps:
+            loss = loss * factor
+        return loss, parts
+
+    monkeypatch.setattr(trainer, "_batch_loss", spiky)
+    return seen
+
+
+def test_last_stable_skips_the_checks_a_loss_spike_spoils(tmp_path, demos_file, monkeypatch):
+    """keep="last-stable": a spike at step 5 of 6 makes the window of the check at step 6 far above the floor, so
+    the policy is the step-4 check's weights, bit for bit a 4-step run's; without a spike it is the last weights."""
+    from spartn.policy.trainer import STABLE_FACTOR
+
+    _spike_at(monkeypatch, {5})
+    spiked = _ckpt(train(_config(demos_file, tmp_path / "spiked", keep="last-stable")))
+    checks = [r for r in spiked["log"] if "window_loss" in r]
+    assert [r["step"] for r in checks] == [2, 4, 6]
+    floor = min(r["window_loss"] for r in checks[:2])
+    assert checks[2]["window_loss"] > STABLE_FACTOR * floor  # the spike's window
+    _spike_at(monkeypatch, set())
+    four = _ckpt(train(_config(demos_file, tmp_path / "four", steps=4, keep="last")))
+    calm = _ckpt(train(_config(demos_file, tmp_path / "calm", keep="last-stable")))
+    last = _ckpt(train(_config(demos_file, tmp_path / "last", keep="last")))
+    assert spiked["kept_step"] == 4 and spiked["step"] == 6 and calm["kept_step"] == 6
+    for k in four["model"]:
+        assert torch.equal(spiked["model"][k], four["model"][k]), k
+        assert torch.equal(calm["model"][k], last["model"][k]), k
+    assert any(not torch.equal(spiked["raw_model"][k], four["model"][k]) for k in four["model"])
+
+
+def test_last_stable_returns_once_the_loss_heals(tmp_path, demos_file, monkeypatch):
+    """A spike early in a run (step 3 of 8) spoils only the check after it (step 4): the later checks' windows are
+    back within STABLE_FACTOR of the floor, so they are stable again and the policy is the last weights."""
+    from spartn.policy.trainer import STABLE_FACTOR
+
+    _spike_at(monkeypatch, {3})
+    spiked = _ckpt(train(_config(demos_file, tmp_path / "spiked", steps=8, keep="last-stable")))
+    windows = {r["step"]: r["window_loss"] for r in spiked["log"] if "window_loss" in r}
+    assert sorted(windows) == [2, 4, 6, 8]
+    assert windows[4] > STABLE_FACTOR * windows[2]  # the spike's window
+    assert max(windows[6], windows[8]) <= STABLE_FACTOR * min(windows[2], windows[6])
+    assert spiked["kept_step"] == 8
+    for k, v in spiked["model"].items():
+        assert torch.equal(v, spiked["raw_model"][k]), k
+
+
+def test_last_stable_resumes_its_window_across_a_kill(tmp_path, demos_file, monkeypatch):
+    """The floor and the half-filled window of a checkpoint between two checks (step 3; checks at 2, 4, 6) go into
+    the checkpoint: the resumed run keeps the same step and weights as an uninterrupted one."""
+    kw = {"keep": "last-stable", "ckpt_every": 3}
+    _spike_at(monkeypatch, {5})
+    full = _ckpt(train(_config(demos_file, tmp_path / "full", **kw)))
+    _spike_at(monkeypatch, {5})
+    _train_killed_after_first_checkpoint(_config(demos_file, tmp_path / "part", **kw), monkeypatch)
+    _spike_at(monkeypatch, {2})  # the resumed run counts its steps from 4: its second step is step 5
+    resumed = _ckpt(train(_config(demos_file, tmp_path / "part", resume=True, **kw)))
+    assert full["kept_step"] == resumed["kept_step"] == 4 and resumed["step"] == 6
+    assert [r["window_loss"] for r in full["log"] if "window_loss" in r] == \
+        [r["window_loss"] for r in resumed["log"] if "window_loss" in r]
+    for k in full["model"]:
+        assert torch.equal(full["model"][k], resumed["model"][k]), k
