@@ -23,6 +23,18 @@ KeepOption = Annotated[str, typer.Option(help="The policy's weights: best-valid 
                                          "such loss: the last weights unless a loss spike has not healed).")]
 
 
+def check_weights(encoder: str, weights: Path | None) -> None:
+    """``--weights`` of ``train`` and ``dagger``: a file that is not a ResNet-18 state dict, or weights for the conv
+    encoder, is one line naming the file now, before the run folder exists (not when the first training builds
+    its network, after DAgger's first rollouts). A missing file is the caller's "no such file" line."""
+    from spartn.policy.model import check_encoder_weights
+
+    try:
+        check_encoder_weights(encoder, weights)
+    except ValueError as err:
+        raise SpartnInputError(str(err)) from None
+
+
 @app.command("train")
 def train_cmd(
     data: Annotated[Path, typer.Option(help="Original demonstrations D (DESIGN §3).")],
@@ -59,6 +71,7 @@ def train_cmd(
         if path is not None and not path.exists():
             raise SpartnInputError(f"{path}: no such file")
     try:
+        check_weights(encoder, weights)
         cfg = TrainConfig(data=data, aug=aug, encoder=encoder, loss=loss, steps=steps, batch=batch, lr=lr, seed=seed,
                           out=out, image_aug=image_aug, weights=weights, resume=resume, device=device,
                           quiet=quiet, ckpt_every=ckpt_every, proprio=proprio, time_input=time_input,
@@ -127,6 +140,9 @@ def dagger_cmd(
     label_steps: Annotated[str, typer.Option(
         help="FIRST,STOP: relabel only rollout steps FIRST <= t < STOP (default: GA-DDPG's window); "
              "'all': every visited step.")] = "6,12",
+    weights: Annotated[Path | None, typer.Option(
+        help="Local ResNet-18 ImageNet state dict (resnet18) every (re)training starts from; the encoder is frozen "
+             "for the first 20 % of each training's steps (App. C.1).")] = None,
     device: Annotated[str | None, typer.Option(help="torch device of the retraining (default cpu).")] = None,
     ema: EmaOption = 0.0,
     lr_schedule: LrScheduleOption = "constant",
@@ -137,10 +153,10 @@ def dagger_cmd(
     """DAgger (the paper's online baseline): roll out, relabel with the expert, aggregate, retrain."""
     from spartn.eval.dagger import DaggerConfig, dagger
 
-    if not data.exists():
-        raise SpartnInputError(f"{data}: no such file")
-    if init_policy is not None and not init_policy.exists():
-        raise SpartnInputError(f"{init_policy}: no such file")
+    for path in (data, init_policy, weights):
+        if path is not None and not path.exists():
+            raise SpartnInputError(f"{path}: no such file")
+    check_weights(encoder, weights)
     window = None
     if label_steps.strip().lower() != "all":
         try:
@@ -152,7 +168,7 @@ def dagger_cmd(
         cfg = DaggerConfig(data=data, out=out, objects=objects, rounds=rounds, episodes_per_round=episodes_per_round,
                            steps=steps, encoder=encoder, loss=loss, batch=batch, lr=lr, seed=seed,
                            init_policy=init_policy, time_input=time_input, horizon=horizon, label_steps=window,
-                           warm_start=warm_start,
+                           warm_start=warm_start, weights=weights,
                            device=device, ema=ema, lr_schedule=lr_schedule, grad_clip=grad_clip, keep=keep,
                            quiet=quiet)
     except ValueError as err:

@@ -295,8 +295,17 @@ def run_experiment(
     bad = set(force) - set(STAGES)
     if bad:
         raise ValueError(f"--force {sorted(bad)}: stages are {', '.join(STAGES)}")
-    # A bad train.weights fails now, before any output, not at the train stage hours later; the file is hashed once.
-    weights_key = _weights_digest(_recipe(config["train"]))
+    # A bad train.weights (no such file, not a ResNet-18 state dict) fails now, before any output, not at the train
+    # stage hours later; the file is read and hashed once.
+    recipe = _recipe(config["train"])
+    if recipe.get("weights"):
+        from spartn.policy.model import read_resnet18_weights
+
+        try:
+            read_resnet18_weights(recipe["weights"])
+        except ValueError as err:
+            raise SpartnInputError(f"train.weights: {err}") from None
+    weights_key = _weights_digest(recipe)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     write_text(out / "config.json", json.dumps(config, indent=2))

@@ -109,11 +109,7 @@ class ResNet18Encoder(nn.Module):
 
         net = resnet18(weights=None)  # never download; pretrained weights come from a local file
         if weights is not None:
-            state = torch.load(weights, map_location="cpu", weights_only=True)
-            state = {k: v for k, v in state.items() if not k.startswith("fc.")}
-            missing, _ = net.load_state_dict(state, strict=False)
-            if [k for k in missing if not k.startswith("fc.")]:
-                raise ValueError(f"{weights}: not a ResNet-18 state dict (missing {missing[:3]} ...)")
+            net.load_state_dict(read_resnet18_weights(weights, net), strict=False)  # the classifier stays new
         net.fc = nn.Identity()
         self.net = net
         self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
@@ -124,10 +120,67 @@ class ResNet18Encoder(nn.Module):
         return self.net((x - self.mean) / self.std)
 
 
+#: The one line a conv encoder given pretrained weights fails with (they are ResNet-18's).
+CONV_WEIGHTS = "--weights is for the resnet18 encoder (the conv encoder trains from scratch)"
+
+
+def read_resnet18_weights(path: str | Path, reference: nn.Module | None = None) -> dict[str, torch.Tensor]:
+    """The tensors of a local torchvision ResNet-18 state dict (``--weights``, ``train.weights``), its classifier
+    (``fc.*``) left out: the policy's head replaces it.
+
+    Raises a one-line ``ValueError`` naming ``path`` when the file is not one: unreadable by ``torch.load``
+    (``weights_only``: tensors only, no code), not a dict, without one of ResNet-18's tensors at its shape, or with
+    tensors ResNet-18 does not have (a ResNet-34's dict holds every ResNet-18 key, and more). Batch norm's
+    ``num_batches_tracked`` may be absent, as in state dicts saved before torch had it.
+    ``reference``: the network to check against (default a fresh ``resnet18()``, never downloaded).
+    """
+    import pickle
+
+    def refuse(reason: str):
+        return ValueError(f"{path}: not a ResNet-18 state dict ({reason})")
+
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except OSError as err:
+        raise refuse(f"torch.load: {err.strerror or err}") from None
+    except (EOFError, RuntimeError, pickle.UnpicklingError) as err:
+        raise refuse(f"torch.load cannot read it: {type(err).__name__}") from None
+    if not isinstance(state, dict):
+        raise refuse(f"a {type(state).__name__}")
+    if reference is None:
+        from torchvision.models import resnet18
+
+        reference = resnet18(weights=None)
+    expected = {k: tuple(v.shape) for k, v in reference.state_dict().items() if not k.startswith("fc.")}
+    state = {str(k): v for k, v in state.items() if not str(k).startswith("fc.")}
+    missing = [k for k in expected if k not in state and not k.endswith("num_batches_tracked")]
+    if missing:
+        raise refuse(f"missing {missing[:3]} ...")
+    unexpected = [k for k in state if k not in expected]
+    if unexpected:
+        raise refuse(f"unexpected {unexpected[:3]} ...")
+    for k, v in state.items():
+        got = tuple(v.shape) if isinstance(v, torch.Tensor) else type(v).__name__
+        if got != expected[k]:
+            raise refuse(f"{k} is {got}, ResNet-18's is {expected[k]}")
+    return state
+
+
+def check_encoder_weights(encoder: str, weights: str | Path | None) -> None:
+    """Fail now, in one line, where :func:`build_encoder` would fail once training starts: weights for the conv
+    encoder, or a file that is not a ResNet-18 state dict (:func:`read_resnet18_weights`)."""
+    if weights is None:
+        return
+    if encoder != "resnet18":
+        raise ValueError(CONV_WEIGHTS)
+    read_resnet18_weights(weights)
+
+
+
 def build_encoder(cfg: PolicyConfig, weights=None) -> nn.Module:
     if cfg.encoder == "conv":
         if weights is not None:
-            raise ValueError("--weights is for the resnet18 encoder (the conv encoder trains from scratch)")
+            raise ValueError(CONV_WEIGHTS)
         return ConvEncoder(cfg)
     return ResNet18Encoder(cfg, weights)
 

@@ -243,3 +243,88 @@ def test_the_cli_passes_the_recipe_and_refuses_a_bad_one(tmp_path, monkeypatch):
     assert isinstance(r.exception, SpartnInputError) and "unknown keep 'best'" in str(r.exception)
     assert len(seen) == 1 and not (tmp_path / "d").exists()
     assert CliRunner().invoke(app, args).exit_code == 0 and not seen[1].warm_start  # from scratch by default
+
+
+def _resnet18_file(path, seed: int = 7):
+    """A ResNet-18 state dict standing in for local ImageNet weights (none can be downloaded here)."""
+    import torch
+    from torchvision.models import resnet18
+
+    torch.manual_seed(seed)
+    net = resnet18(weights=None)
+    torch.save(net.state_dict(), path)
+    return net
+
+
+def test_dagger_weights_reach_every_retraining(tmp_path):
+    """``spartn dagger --weights FILE`` starts round 0's ResNet-18 from FILE (with a learning rate of 1e-9 its
+    trained encoder is still FILE's) and records it in the run's identity, as ``spartn train --weights`` does."""
+    import torch
+    from typer.testing import CliRunner
+
+    from spartn.cli import app
+    from tests.policy.synthetic import write_synthetic
+
+    data = write_synthetic(tmp_path / "demos.hdf5", n_demos=2, steps=6)
+    reference = _resnet18_file(tmp_path / "resnet18.pth")
+    out = tmp_path / "dg"
+    r = CliRunner().invoke(app, ["dagger", "--data", str(data), "--out", str(out), "--rounds", "0", "--steps", "5",
+                                 "--batch", "4", "--lr", "1e-9", "--encoder", "resnet18", "--weights",
+                                 str(tmp_path / "resnet18.pth"), "--quiet"])
+    assert r.exit_code == 0, r.output
+    config = json.loads((out / "round_0" / "config.json").read_text())["train"]
+    assert config["weights"] == str(tmp_path / "resnet18.pth") and config["encoder"] == "resnet18"
+    assert json.loads((out / "progress.json").read_text())["identity"]["weights"] == str(tmp_path / "resnet18.pth")
+    trained = Policy.load(out / "checkpoint.pt").model.encoder.net
+    torch.testing.assert_close(trained.conv1.weight, reference.conv1.weight, atol=1e-6, rtol=0)
+    torch.testing.assert_close(trained.layer4[1].conv2.weight, reference.layer4[1].conv2.weight, atol=1e-6, rtol=0)
+    # the freeze-then-train of App. C.1 follows the weights into every retraining
+    cfg = DaggerConfig(data=data, encoder="resnet18", steps=10, weights=tmp_path / "resnet18.pth")
+    assert cfg.train_config(tmp_path / "round_1", extra="agg.hdf5").freeze_steps == 2
+
+
+def _bad_weights(tmp_path, kind: str):
+    import torch
+    from torchvision.models import resnet34
+
+    path = tmp_path / f"{kind}.pth"
+    if kind == "garbage":
+        path.write_bytes(b"not a torch file")
+    elif kind == "empty":
+        path.write_bytes(b"")
+    elif kind == "other-dict":
+        torch.save({"head.weight": torch.zeros(1)}, path)  # a dict of tensors, not a ResNet's
+    elif kind == "resnet34":  # holds every ResNet-18 key at its shape, and more
+        torch.save(resnet34(weights=None).state_dict(), path)
+    return path
+
+
+@pytest.mark.parametrize("command", ["train", "dagger"])
+@pytest.mark.parametrize("kind, message", [("missing", "no such file"),
+                                           ("garbage", "not a ResNet-18 state dict (torch.load cannot read it"),
+                                           ("empty", "not a ResNet-18 state dict (torch.load cannot read it"),
+                                           ("other-dict", "not a ResNet-18 state dict (missing ['conv1.weight'"),
+                                           ("resnet34", "not a ResNet-18 state dict (unexpected ['layer1.2."),
+                                           ("conv", "--weights is for the resnet18 encoder")])
+def test_bad_weights_are_one_line_before_any_output(tmp_path, monkeypatch, capsys, command, kind, message):
+    """``train`` and ``dagger`` check ``--weights`` alike, before anything is written: a missing file, one
+    ``torch.load`` cannot read, one that is not a ResNet-18 state dict, or weights for the conv encoder each exit
+    2 with one line naming the file, and leave no run folder (nor, for DAgger, a rollout)."""
+    import spartn.eval.dagger as dagger_mod
+    import spartn.policy
+    from tests.cli_run import run_main
+    from tests.policy.synthetic import write_synthetic
+
+    data = write_synthetic(tmp_path / "demos.hdf5", n_demos=2, steps=6)
+    weights = _bad_weights(tmp_path, kind)
+    if kind == "conv":  # good weights, wrong encoder
+        _resnet18_file(weights)
+    started = []
+    monkeypatch.setattr(dagger_mod, "dagger", lambda cfg: started.append(cfg))
+    monkeypatch.setattr(spartn.policy, "train", lambda cfg: started.append(cfg))
+    out = tmp_path / "run"
+    code, stdout, stderr = run_main(monkeypatch, capsys, command, "--data", data, "--out", out, "--encoder",
+                                    "conv" if kind == "conv" else "resnet18", "--weights", weights, "--quiet")
+    assert code == 2 and stdout == "" and not started and not out.exists()
+    assert stderr.count("\n") == 1 and stderr.startswith("error: ") and message in stderr, stderr
+    assert kind == "conv" or str(weights) in stderr

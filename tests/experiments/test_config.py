@@ -196,10 +196,15 @@ def test_pretrained_weights_reach_every_training_job_and_key_it(tmp_path, monkey
     assert "weights" not in DaggerConfig(data=tmp_path / "d.hdf5").to_dict()
 
 
-def test_a_missing_weights_file_stops_the_experiment_before_any_output(tmp_path):
+def test_a_missing_or_wrong_weights_file_stops_the_experiment_before_any_output(tmp_path):
     from spartn.errors import SpartnInputError
     from spartn.experiments.runner import run_experiment
 
     with pytest.raises(SpartnInputError, match="no such file"):
         run_experiment("paper", tmp_path / "run", overrides=["train.weights=" + str(tmp_path / "none.pth")])
+    assert not (tmp_path / "run").exists()
+    # a file that is there but is not a ResNet-18 state dict stops it as early, naming the file
+    (tmp_path / "w.pth").write_bytes(b"weights v1")
+    with pytest.raises(SpartnInputError, match=r"^train.weights: .*w.pth: not a ResNet-18 state dict \(torch.load"):
+        run_experiment("paper", tmp_path / "run", overrides=["train.weights=" + str(tmp_path / "w.pth")])
     assert not (tmp_path / "run").exists()

@@ -110,3 +110,26 @@ def test_resnet18_loads_local_weights(tmp_path):
         BCPolicy(PolicyConfig(encoder="resnet18"), weights=tmp_path / "bad.pth")
     with pytest.raises(ValueError, match="weights"):
         BCPolicy(PolicyConfig(encoder="conv"), weights=tmp_path / "resnet18.pth")
+
+
+def test_resnet18_weights_are_checked_whole(tmp_path):
+    """``read_resnet18_weights``: the file's tensors without the classifier. A dict saved before batch norm had
+    ``num_batches_tracked`` loads; another shape, or another network's extra tensors (ResNet-34 holds every
+    ResNet-18 key), is one ValueError line naming the file."""
+    from torchvision.models import resnet18, resnet34
+
+    from spartn.policy.model import read_resnet18_weights
+
+    state = resnet18(weights=None).state_dict()
+    old = {k: v for k, v in state.items() if not k.endswith("num_batches_tracked")}
+    torch.save(old, tmp_path / "old.pth")
+    read = read_resnet18_weights(tmp_path / "old.pth")
+    assert set(read) == {k for k in old if not k.startswith("fc.")}
+    model = BCPolicy(PolicyConfig(encoder="resnet18"), weights=tmp_path / "old.pth")
+    assert torch.equal(model.encoder.net.layer4[1].bn2.running_var, old["layer4.1.bn2.running_var"])
+    torch.save({**state, "conv1.weight": torch.zeros(64, 3, 3, 3)}, tmp_path / "shape.pth")
+    torch.save(resnet34(weights=None).state_dict(), tmp_path / "r34.pth")
+    for name, reason in [("shape.pth", r"conv1.weight is \(64, 3, 3, 3\), ResNet-18's is \(64, 3, 7, 7\)"),
+                         ("r34.pth", r"unexpected \['layer1.2.conv1.weight'")]:
+        with pytest.raises(ValueError, match=rf"^{tmp_path / name}: not a ResNet-18 state dict \({reason}"):
+            read_resnet18_weights(tmp_path / name)
