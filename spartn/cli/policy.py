@@ -17,10 +17,10 @@ EmaOption = Annotated[float, typer.Option(help="EMA decay of the weights per ste
                                           "steps failed: docs/results.md).")]
 LrScheduleOption = Annotated[str, typer.Option(help="constant | cosine (decays to 0 at --steps).")]
 GradClipOption = Annotated[float, typer.Option(help="Largest global gradient norm of a step (0 = no clipping).")]
-KeepOption = Annotated[str, typer.Option(help="The policy's weights: best-valid (lowest validation loss of the "
-                                         "checks every 250 steps and at the end) | last | last-stable (the last "
-                                         "check whose training loss since the one before is within 2x the lowest "
-                                         "such loss: the last weights unless a loss spike has not healed).")]
+KeepOption = Annotated[str, typer.Option(help="The policy's weights: last-stable (the last check, every 250 steps "
+                                         "and at the end, whose training loss since the one before is within 2x "
+                                         "the lowest such loss: the last weights unless a loss spike has not "
+                                         "healed) | best-valid (lowest validation loss of those checks) | last.")]
 
 
 def check_weights(encoder: str, weights: Path | None) -> None:
@@ -61,7 +61,7 @@ def train_cmd(
     ema: EmaOption = 0.0,
     lr_schedule: LrScheduleOption = "constant",
     grad_clip: GradClipOption = 1.0,
-    keep: KeepOption = "best-valid",
+    keep: KeepOption = "last-stable",
     quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
 ):
     """Behaviour cloning on D (∪ D~): Algorithm 1 line 19. Prints the checkpoint path and final losses."""
@@ -147,7 +147,7 @@ def dagger_cmd(
     ema: EmaOption = 0.0,
     lr_schedule: LrScheduleOption = "constant",
     grad_clip: GradClipOption = 1.0,
-    keep: KeepOption = "best-valid",
+    keep: KeepOption = "last-stable",
     quiet: Annotated[bool, typer.Option(help="No progress bars.")] = False,
 ):
     """DAgger (the paper's online baseline): roll out, relabel with the expert, aggregate, retrain."""

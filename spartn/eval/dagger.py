@@ -53,7 +53,7 @@ class DaggerConfig:
     ema: float = 0.0
     lr_schedule: str = "constant"
     grad_clip: float = 1.0
-    keep: str = "best-valid"
+    keep: str = "last-stable"
     seed: int = 0
     #: rollout cap; None: the scene's own (40 on the bundled benchmark, DESIGN §5; robosuite's per task).
     max_steps: int | None = None

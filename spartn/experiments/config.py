@@ -33,7 +33,7 @@ def _parse_value(text: str):
 
 #: Keys a profile may leave out (their defaults apply) and an override may still set: the devices
 #: (``cpu`` when absent), the pre-demo scan (``collect.scan``: 0 views; ``nerf.scan``: fit on them, true), the
-#: training recipe (``ema``: 0 = off, ``lr_schedule``: constant; ``grad_clip``: 1.0 and ``keep``: best-valid,
+#: training recipe (``ema``: 0 = off, ``lr_schedule``: constant; ``grad_clip``: 1.0 and ``keep``: last-stable,
 #: TrainConfig's), the corrective label rule (``label``: the paper's Eq. 6, ``label_k``: 3), DAgger's schedule
 #: (``label_steps``: every step, ``rounds``: 1, ``episodes_per_round``: 10, ``warm_start``: false, from scratch),
 #: DART's window (``dart_steps``: 5–13), the evaluation budget (``episodes`` per set: else ``trials`` per object)

@@ -91,14 +91,15 @@ class TrainConfig:
     #: it, single batches late in training (norm 12-17) threw two DAgger rounds onto a loss spike their last
     #: checkpoint kept (valid loss 0.019 and 0.035 against 0.003; both policies 0 % OOD; docs/results.md).
     grad_clip: float = 1.0
-    #: Which weights the checkpoint's policy is: "last" (the final step's, App. D.1 and every run before 2026-12-18)
-    #: or "best-valid" (those of the validation check, every ``eval_every`` steps and at the end, with the lowest
-    #: validation loss on D's held-out demos: a late loss spike cannot end up in the policy). Without a
-    #: validation split, "best-valid" keeps the last weights. "last-stable": the weights of the last check whose
-    #: training loss since the previous check is within STABLE_FACTOR of the lowest such loss so far, i.e. the last
-    #: weights unless a loss spike has not yet healed. It needs no validation split: at 10 demos that split is one
-    #: demo, whose loss is flat noise, and best-valid picked steps from 750 to 5,500 of 6,000 (docs/results.md).
-    keep: str = "best-valid"
+    #: Which weights the checkpoint's policy is: "last" (the final step's, App. D.1 and every run before 2026-12-18);
+    #: "best-valid" (those of the validation check, every ``eval_every`` steps and at the end, with the lowest
+    #: validation loss on D's held-out demos; without a validation split, the last weights), the default from
+    #: 2026-12-18 to 2026-12-20; or "last-stable" (the default): the weights of the last check whose training loss
+    #: since the previous check is within STABLE_FACTOR of the lowest such loss so far, i.e. the last weights unless
+    #: a loss spike has not yet healed. It needs no validation split. Measured on pl10d's eight 6,000-step runs
+    #: (10 demos, docs/results.md): the one-demo validation loss is flat noise, best-valid kept steps from 750 to
+    #: 5,500 and one post-spike step, and BC scored 67.5 ± 6.5 % OOD with it against 80.0 ± 1.0 with last-stable.
+    keep: str = "last-stable"
     #: Start from this policy checkpoint's weights (the kept ones) instead of a random initialisation, with a fresh
     #: optimizer and step 0: DAgger's warm start (:class:`spartn.eval.dagger.DaggerConfig`). Its architecture must
     #: be this run's. None: a random initialisation from ``seed`` (every run before 2026-12-18).

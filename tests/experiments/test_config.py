@@ -99,7 +99,7 @@ def test_overrides_are_parsed_and_checked():
     from spartn.experiments.runner import _augment_key, _recipe
 
     assert _recipe(config["train"]) == {"ema": 0.999, "lr_schedule": "cosine", "time_input": True, "horizon": 20,
-                                        "grad_clip": 1.0, "keep": "best-valid"}  # TrainConfig's, always passed
+                                        "grad_clip": 1.0, "keep": "last-stable"}  # TrainConfig's, always passed
     assert _augment_key(config["augment"], "nerf")["label"] == "deadline"
     config = load_profile("quick", ["train.grad_clip=0", "train.keep=last"])  # the recipe before 2026-12-18
     assert _recipe(config["train"]) == {"grad_clip": 0.0, "keep": "last"}

@@ -112,7 +112,7 @@ def test_best_valid_keeps_the_weights_of_the_lowest_validation_loss(tmp_path, de
         return {**out, "loss": next(script)}
 
     monkeypatch.setattr(trainer, "validation_losses", scripted)
-    best = _ckpt(train(_config(demos_file, tmp_path / "best")))
+    best = _ckpt(train(_config(demos_file, tmp_path / "best", keep="best-valid")))
     monkeypatch.setattr(trainer, "validation_losses", real)
     four = _ckpt(train(_config(demos_file, tmp_path / "four", steps=4, keep="last")))
     last = _ckpt(train(_config(demos_file, tmp_path / "last", keep="last")))
@@ -142,7 +142,7 @@ def test_resume_keeps_the_best_weights_found_before_the_kill(tmp_path, demos_fil
         it = iter(losses)
         return lambda *a, **kw: {**real(*a, **kw), "loss": next(it)}
 
-    kw = {"ckpt_every": 3}
+    kw = {"ckpt_every": 3, "keep": "best-valid"}
     monkeypatch.setattr(trainer, "validation_losses", scripted([0.1, 0.4, 0.3]))
     full = _ckpt(train(_config(demos_file, tmp_path / "full", **kw)))
     monkeypatch.setattr(trainer, "validation_losses", scripted([0.1]))
