@@ -101,6 +101,19 @@ def spread_devices(device, n_jobs: int, ray_address: str | None = None,
     return [devices[i % len(devices)] for i in range(n_jobs)]
 
 
+def usable_threads(requested: int | None) -> int:
+    """``requested`` torch threads, at most the cores this process may run on (its CPU affinity), at least 1.
+
+    Called where a job sets its threads, i.e. on the node that runs it: a Ray task's ``cpus`` can exceed the node's
+    cores (a cluster started with more logical CPUs than it has, as the tests' 4-CPU cluster on a 2-core machine), and
+    OpenMP threads beyond the cores spin against each other (a 5-step training took minutes on 4 threads there)."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not on Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(int(requested or 1), cores))
+
+
 def task_threads(workers: int, ray_address: str | None = None, resources: Resources | None = None) -> int:
     """Torch intra-op threads for one job: the task's CPUs on Ray (what Ray reserved for it), else this machine's
     cores shared by the pool's ``workers`` processes."""

@@ -167,3 +167,19 @@ def test_fresh_process_gives_every_job_its_own_process():
 
     assert len(set(map_jobs(_pid, range(4), workers=2, quiet=True, fresh_process=True))) == 4
     assert len(set(map_jobs(_pid, range(4), workers=2, quiet=True))) <= 2
+
+
+def test_usable_threads_never_exceed_the_cores_this_process_may_use(monkeypatch):
+    """A Ray task's cpus can exceed the node's cores (a cluster started with more logical CPUs than it has): its
+    torch threads stop at the process's CPU affinity, and an unset or zero request is one thread."""
+    import os
+
+    from spartn.distributed import usable_threads
+
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
+    assert usable_threads(4) == 2
+    assert usable_threads(2) == 2
+    assert usable_threads(1) == 1
+    assert usable_threads(None) == 1 and usable_threads(0) == 1
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: set(range(16)), raising=False)
+    assert usable_threads(4) == 4

@@ -89,7 +89,9 @@ def run_job(job: AugmentJob) -> dict:
     """Augment one demo into its shard (top-level so process pools and Ray can pickle it)."""
     import torch
 
-    torch.set_num_threads(job.threads)
+    from spartn.distributed import usable_threads
+
+    torch.set_num_threads(usable_threads(job.threads))
     (demo,), meta = load_demos(job.dataset, [job.demo], check=False)
     kwargs = job.synth_kwargs if job.device is None else {**job.synth_kwargs, "device": job.device}
     synth = make_synthesizer(job.params.synthesizer, **kwargs)

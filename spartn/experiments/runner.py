@@ -256,7 +256,9 @@ def _eval_job(job: dict) -> dict:
 
     job = dict(job)
     unit, key = job.pop("_unit"), job.pop("_key")
-    torch.set_num_threads(int(job.pop("threads", 1)))
+    from spartn.distributed import usable_threads
+
+    torch.set_num_threads(usable_threads(job.pop("threads", 1)))
     policy = Policy.load(job["checkpoint"])
     result = evaluate(
         policy,

@@ -216,8 +216,9 @@ def _fit_job(job: dict) -> tuple[str, str]:
     import torch
 
     from spartn.data import load_demos
+    from spartn.distributed import usable_threads
 
-    torch.set_num_threads(job["threads"])
+    torch.set_num_threads(usable_threads(job["threads"]))
     demos, meta = load_demos(job["dataset"], [job["name"]], check=False)
     demo = demos[0]
     config = FieldConfig.from_dict(job["config"])

@@ -306,7 +306,9 @@ def _torch_settings(threads: int | None):
     cuda_determinism_env()
     torch.use_deterministic_algorithms(True, warn_only=True)
     if threads:
-        torch.set_num_threads(int(threads))
+        from spartn.distributed import usable_threads
+
+        torch.set_num_threads(usable_threads(threads))
     try:
         yield
     finally:
