@@ -17,7 +17,8 @@ def experiment(
     set_: Annotated[list[str] | None, typer.Option("--set", help="Override: section.key=value.")] = None,
     force: Annotated[list[str] | None, typer.Option(help="Redo a stage: collect, nerf, augment, …")] = None,
     workers: Annotated[int | None, typer.Option(help="Local worker processes (default: the profile's).")] = None,
-    ray: Annotated[str | None, typer.Option(help="'local' or a Ray address for NeRF/augment/train/eval jobs.")] = None,
+    ray: Annotated[str | None, typer.Option(
+        help="'local' or a Ray address for collect/NeRF/augment/train/DAgger/eval jobs.")] = None,
     device: Annotated[str | None, typer.Option(
         help="cpu, cuda, cuda:1 or auto for NeRF fitting/rendering and BC/DAgger training (sets nerf.device and "
              "train.device; default: the profile's).")] = None,

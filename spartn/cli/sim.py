@@ -54,6 +54,9 @@ def collect(
         help="DART's step window FIRST-LAST, inclusive (GA-DDPG's 5-13; a robosuite Lift demo closes near step 7).")
     ] = "5-13",
     workers: Annotated[int, typer.Option(min=1, help="Worker processes (output does not depend on it).")] = 1,
+    ray: Annotated[str | None, typer.Option(
+        help="'local' or a Ray address: one task per episode (the same file; OUT on a filesystem every node "
+             "shares).")] = None,
     depth: Annotated[bool, typer.Option("--depth/--no-depth", help="Also store depth images.")] = False,
     image_size: Annotated[int, typer.Option(min=16, max=512, help="Square image side in pixels.")] = 96,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
@@ -84,7 +87,7 @@ def collect(
     window = parse_range(dart_steps)
     if window is None or len(window) < 1 or window != list(range(window[0], window[-1] + 1)):
         raise SpartnInputError(f"--dart-steps {dart_steps!r}: expected one window FIRST-LAST, e.g. 5-13")
-    path = run_collect(objs, episodes, seed, out, dart=dart, workers=workers,
+    path = run_collect(objs, episodes, seed, out, dart=dart, workers=workers, ray_address=ray,
                        image_size=image_size, depth=depth, quiet=quiet, expert=expert,
                        keep_shards=keep_shards, close=close, dart_steps=(window[0], window[-1]), scan=scan)
     s = validate_file(path)

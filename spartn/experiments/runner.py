@@ -116,7 +116,7 @@ def _augment_unit_key(col: dict, nerf_cfg: dict, aug_cfg: dict, synth: str) -> d
 
 
 #: Stages whose Ray tasks a profile's ``[resources]`` table sizes (:class:`spartn.distributed.Resources`).
-RESOURCE_STAGES = ("nerf", "augment", "train", "dagger", "eval")
+RESOURCE_STAGES = ("collect", "nerf", "augment", "train", "dagger", "eval")
 
 
 def _device(value, where: str) -> str:
@@ -376,6 +376,8 @@ def run_experiment(
             seed=int(col["seed"]),
             out=demos_path,
             workers=workers,
+            ray_address=ray_address,
+            resources=resources["collect"],
             image_size=int(col["image_size"]),
             quiet=quiet,
             expert=str(col.get("expert", "deadline")),
@@ -390,6 +392,8 @@ def run_experiment(
                 out=dart_path,
                 dart=True,
                 workers=workers,
+                ray_address=ray_address,
+                resources=resources["collect"],
                 image_size=int(col["image_size"]),
                 quiet=quiet,
                 expert=str(col.get("expert", "deadline")),

@@ -8,6 +8,9 @@ Each episode is written to its own shard as soon as it ends (:mod:`spartn.data.s
 resumes per episode: the next run with the same settings reuses every finished episode and writes the same file
 an uninterrupted run writes.
 
+Episodes run in this process, on a local process pool (``workers``) or, with a Ray address, as one Ray task each
+(:func:`spartn.distributed.map_jobs`); the file is the same bytes on all three.
+
 DART (Laskey et al. 2017, DESIGN §5): at steps 5–13 (``dart_steps``), with probability 0.5, the executed motion
 is the expert's relative action composed with ε (t ~ U(±4 cm), Euler angles ~ U(±0.2 rad)); the *label* stays the
 expert's action at the visited (noisy) state, and the expert re-plans from wherever the noise took the hand.
@@ -31,6 +34,7 @@ from spartn.data.shards import (
     merge_shards,
     prepare_shards,
     remove_shards,
+    shard_dir,
     shard_path,
     write_shard,
 )
@@ -172,9 +176,41 @@ def _worker_episode(job: tuple) -> tuple[int, bool]:
     return i, success
 
 
-def _episodes(jobs: list[tuple], init_args: tuple, workers: int) -> Iterator[tuple[int, bool]]:
-    """Run the jobs (each writes its shard) and yield (episode, success) as each one finishes."""
+def _ray_episode(job: tuple) -> tuple[int, bool]:
+    """One episode as a Ray task (:func:`_worker_episode`), with this worker's scene and expert for the job's
+    (config, expert): built by the first such task the worker runs and reused by the next ones, of this collection
+    or another with the same scene (a task for another config or expert replaces them)."""
+    (config_dict, expert, meta, out, key_digest), episode = job
+    scene_key = digest({"config": config_dict, "expert": expert})
+    if _WORKER.get("scene_key") != scene_key:
+        _WORKER.pop("scene_key", None)
+        old = _WORKER.pop("scene", None)
+        if old is not None:
+            old.close()
+        _worker_init(config_dict, expert, meta, out, key_digest)
+        _WORKER["scene_key"] = scene_key
+    else:
+        _WORKER.update(meta=meta, out=out, digest=key_digest)
+    return _worker_episode(episode)
+
+
+def _episodes(jobs: list[tuple], init_args: tuple, workers: int, ray_address: str | None = None,
+              resources=None, desc: str = "collect", quiet: bool = False) -> Iterator[tuple[int, bool]]:
+    """Run the jobs (each writes its shard) and yield (episode, success) as each one finishes (on Ray: all of them
+    once the last one has, while :func:`spartn.distributed.map_jobs` draws its own bar over the episodes)."""
     if not jobs:
+        return
+    if ray_address is not None:
+        from spartn.distributed import map_jobs
+
+        # No fresh_process: a Ray worker keeps its scene across the episodes it runs, as a pool process does. The
+        # ~10 MB-per-episode pybullet leak that made eval and DAgger jobs one per process is fixed (the table and
+        # floor meshes load from OBJ files, docs/results.md), and scripts/rss_probe.py measured one process flat
+        # over 2,002 episodes (docs/reliability.md); a fresh worker per episode would pay a worker start and a
+        # scene build (a robosuite task's MuJoCo model) for every episode of a few seconds. No torch threads to
+        # set (usable_threads): an episode runs no torch, and pybullet's TinyRenderer is single-threaded.
+        yield from map_jobs(_ray_episode, [(init_args, job) for job in jobs], workers=workers,
+                            ray_address=ray_address, desc=desc, quiet=quiet, resources=resources, device="cpu")
         return
     if workers <= 1 or len(jobs) <= 1:
         _worker_init(*init_args)
@@ -242,7 +278,7 @@ def check_settings(config, expert: str, depth: bool, scan: int = 0) -> None:
 def collect(objects, episodes: int, seed: int, out, dart: bool = False, workers: int = 1, image_size: int = 96,
             depth: bool = False, quiet: bool = False, config=None, expert: str = "deadline",
             keep_shards: bool = False, close: str = "policy", dart_steps: tuple[int, int] | None = None,
-            scan: int = 0) -> Path:
+            scan: int = 0, ray_address: str | None = None, resources=None) -> Path:
     """Collect ``episodes`` expert demonstrations into a DESIGN §3 file at ``out`` (atomic write), resumably.
 
     Every episode is written to ``<out>.parts/demo_<i>.hdf5`` when it ends; a run with the same settings reuses
@@ -253,7 +289,8 @@ def collect(objects, episodes: int, seed: int, out, dart: bool = False, workers:
         episodes: number of demos (failed ones kept, flagged ``success = False``).
         seed: collection seed; demo ``i`` depends only on (seed, i).
         dart: inject DART noise at steps ``dart_steps`` (the labels stay the expert's).
-        workers: processes (each owns one scene); the output does not depend on it.
+        workers: processes (each owns one scene), or on Ray the expected concurrency; the output does not depend
+            on it.
         image_size: square image side (pixels).
         depth: also store ``obs/robot0_eye_in_hand_depth`` (PyBullet only).
         config: a :class:`spartn.sim.scene.SceneConfig` or :class:`spartn.envs.robosuite.RobosuiteConfig`
@@ -267,6 +304,9 @@ def collect(objects, episodes: int, seed: int, out, dart: bool = False, workers:
             A robosuite Lift demo closes at about step 7, so its noise belongs earlier.
         scan: pre-demo scan views per demo (paper §5.1, :mod:`spartn.sim.scan`; 0 = none, at most
             :data:`spartn.sim.scan.MAX_SCAN`), stored as the demo's ``scan`` group: no actions, no samples.
+        ray_address: None (the local pool), ``"local"`` or a cluster address: one Ray task per episode, each asking
+            for ``resources`` (:class:`spartn.distributed.Resources`, default 1 CPU; never a GPU). The tasks write
+            the shards, so on a cluster ``out`` must be on a filesystem every node shares, at the same path.
     Returns:
         the output path.
     """
@@ -309,11 +349,20 @@ def collect(objects, episodes: int, seed: int, out, dart: bool = False, workers:
     successes = sum(bool(s["success"]) for s in finished.values() if s is not None)
     jobs = [(i, chosen[i].to_dict(), int(seed), bool(dart), bool(depth), window, int(scan))
             for i, s in finished.items() if s is None]
+    # A Ray task (on any node) writes its shard at the absolute path; the local pool keeps the path as given.
+    where = str(out) if ray_address is None else os.path.abspath(out)
     with progress_bar(quiet) as bar:
         task = bar.add_task(f"collect ({successes} ok)", total=episodes, completed=episodes - len(jobs))
-        for _, success in _episodes(jobs, (cfg.to_dict(), expert, meta, str(out), key), workers):
+        for _, success in _episodes(jobs, (cfg.to_dict(), expert, meta, where, key), workers, ray_address,
+                                    resources, "collect (DART)" if dart else "collect", quiet):
             successes += int(success)
             bar.update(task, advance=1, description=f"collect ({successes} ok)")
+    if ray_address is not None and (missing := [i for i in range(episodes)
+                                                 if not shard_path(out, f"demo_{i}").exists()]):
+        # A task on a node that does not share the output folder wrote its shard there, not here.
+        raise RuntimeError(f"collect: {len(missing)} episode(s) ran on Ray but their shards are not in "
+                           f"{shard_dir(out)}: with --ray ADDRESS the output must be on a filesystem every node "
+                           "shares, at the same path")
     merge_shards(out, [shard_path(out, f"demo_{i}") for i in range(episodes)], meta, valid_fraction=0.1)
     if not keep_shards:
         remove_shards(out)

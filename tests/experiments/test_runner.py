@@ -142,7 +142,7 @@ def _fake_stages(monkeypatch, calls: list):
     import spartn.sim.collect
 
     def collect(objects, episodes, seed, out, dart=False, workers=1, image_size=96, quiet=False, expert="deadline",
-                close="policy"):
+                close="policy", ray_address=None, resources=None):
         calls.append(("collect", Path(out).name))
         Path(out).parent.mkdir(parents=True, exist_ok=True)
         Path(out).write_text(_json.dumps([objects, episodes, seed, dart, image_size]))
@@ -423,7 +423,8 @@ def test_devices_key_only_what_they_change_and_the_cpu_keys_as_before(tmp_path, 
     assert rerun("quick", "nerf.device=cpu", device="cuda") == spartn
     with pytest.raises(ValueError, match="train.device='gpu': not a torch device"):
         rerun("quick", "train.device=gpu")
-    with pytest.raises(ValueError, match=r"no key 'fit' in \[resources\] \(have nerf, augment, train, dagger, eval\)"):
+    with pytest.raises(ValueError,
+                       match=r"no key 'fit' in \[resources\] \(have collect, nerf, augment, train, dagger, eval\)"):
         rerun("quick", "resources.fit={cpus=2}")
     with pytest.raises(ValueError, match=r"resources\.nerf: unknown key\(s\) gpu"):
         rerun("quick", "resources.nerf={gpu=1}")
