@@ -165,16 +165,82 @@ BROKEN_RANDOM_URDFS = frozenset({168, 295, 297, 602, 824})
 RANDOM_MAX_MID, RANDOM_MAX_LONG = 0.06, 0.12
 
 
+def _random_path(i: int) -> str:
+    return str(data_path() / "random_urdfs" / f"{i:03d}" / f"{i:03d}.urdf")
+
+
 def random_urdf(i: int) -> ObjectSpec:
-    path = str(data_path() / "random_urdfs" / f"{i:03d}" / f"{i:03d}.urdf")
-    v = _mesh_vertices(path)
-    extent = np.sort(v.max(0) - v.min(0))
-    scale = min(1.0, RANDOM_MAX_MID / extent[1], RANDOM_MAX_LONG / extent[2])
-    return ObjectSpec(name=f"random_{i:03d}", path=path, scale=round(float(scale), 6))
+    return random_specs([i])[0]
 
 
 def random_set(start: int, stop: int) -> list[ObjectSpec]:
-    return [random_urdf(i) for i in range(start, stop) if i not in BROKEN_RANDOM_URDFS]
+    return random_specs([i for i in range(start, stop) if i not in BROKEN_RANDOM_URDFS])
+
+
+# A random_urdf's scale needs its mesh read (trimesh): ~20 ms an object, ~20 s for the 895 train objects, paid by
+# every process that resolves "train" (each collect, DAgger and Ray worker). The scales are kept on disk in
+# $SPARTN_CACHE, one file per pybullet_data folder and scale rule, each entry checked against the size and mtime of
+# its URDF and its mesh, so an edited file is measured again.
+_SCALES: dict[str, dict] = {}  # cache file → its entries, as this process last read or wrote them
+
+
+def _scale_cache() -> Path:
+    import hashlib
+
+    from spartn.sim.assets import cache_dir
+
+    key = hashlib.sha256(f"{data_path()}|{RANDOM_MAX_MID}|{RANDOM_MAX_LONG}|v1".encode()).hexdigest()[:16]
+    return cache_dir() / f"random_scales-{key}.json"
+
+
+def _read_entries(cache: Path) -> dict:
+    import json
+
+    try:
+        entries = json.loads(cache.read_text())
+    except (OSError, ValueError):
+        return {}
+    return entries if isinstance(entries, dict) else {}
+
+
+def _stamp(*paths: str) -> list[list[int]]:
+    return [[int(st.st_size), int(st.st_mtime_ns)] for st in map(os.stat, paths)]
+
+
+def _cached_scale(entries: dict, name: str, path: str) -> float | None:
+    hit = entries.get(name)
+    try:
+        if hit is not None and hit["stamp"] == _stamp(path, hit["mesh"]):
+            return float(hit["scale"])
+    except (OSError, KeyError, TypeError, ValueError):
+        pass
+    return None
+
+
+def random_specs(ids: list[int]) -> list[ObjectSpec]:
+    """The specs of ``random_urdfs/<i>`` for each id: the mesh's scale (never enlarged) that makes its middle side
+    ≤ :data:`RANDOM_MAX_MID` and its longest ≤ :data:`RANDOM_MAX_LONG`, from the disk cache where still valid."""
+    import json
+
+    from spartn.atomic import write_text
+
+    cache = _scale_cache()
+    entries = _SCALES.setdefault(str(cache), _read_entries(cache))
+    out, new = [], {}
+    for i in ids:
+        path, name = str(data_path() / "random_urdfs" / f"{i:03d}" / f"{i:03d}.urdf"), f"random_{i:03d}"
+        scale = _cached_scale(entries, name, path)
+        if scale is None:
+            v = _mesh_vertices(path)
+            extent = np.sort(v.max(0) - v.min(0))
+            scale = round(float(min(1.0, RANDOM_MAX_MID / extent[1], RANDOM_MAX_LONG / extent[2])), 6)
+            mesh = object_geometry(path).mesh_file
+            new[name] = {"scale": scale, "mesh": mesh, "stamp": _stamp(path, mesh)}
+        out.append(ObjectSpec(name=name, path=path, scale=scale))
+    if new:  # merged with what other processes wrote meanwhile; the last writer wins an entry both measured
+        entries.update({**_read_entries(cache), **new})
+        write_text(cache, json.dumps(entries, sort_keys=True))
+    return out
 
 
 def fitted(name: str, path: str, extent: float = FIT_EXTENT) -> ObjectSpec:

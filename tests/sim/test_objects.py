@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from spartn.sim.objects import ObjectSpec, data_path, rerooted
 
 
@@ -16,3 +18,58 @@ def test_a_bundled_object_recorded_under_another_install_is_found_in_this_one(tm
     mine = tmp_path / "pybullet_data" / "mine.urdf"  # a user's file named like the wheel's folder: not invented
     assert rerooted(str(mine)) == str(mine)
     assert rerooted("/nowhere/cube.urdf") == "/nowhere/cube.urdf"
+
+
+def _fresh_process_view(monkeypatch):
+    """Forget what this process measured, as a new process would."""
+    from spartn.sim import objects
+
+    monkeypatch.setattr(objects, "_SCALES", {})
+    objects._mesh_vertices.cache_clear()
+    objects.object_geometry.cache_clear()
+
+
+def test_random_object_scales_are_read_back_from_the_disk_cache_without_loading_a_mesh(tmp_path, monkeypatch):
+    """Resolving "train" loaded 895 meshes in every process (~20 s); the scales now come from $SPARTN_CACHE."""
+    from spartn.sim import objects
+
+    monkeypatch.setenv("SPARTN_CACHE", str(tmp_path / "cache"))
+    _fresh_process_view(monkeypatch)
+    cold = objects.random_set(0, 12)
+    assert [o.name for o in cold] == [f"random_{i:03d}" for i in range(12)]
+    v = objects._mesh_vertices(cold[3].path)  # the rule, by hand, for one of them
+    mid, long = np.sort(v.max(0) - v.min(0))[1:]
+    assert cold[3].scale == round(float(min(1.0, 0.06 / mid, 0.12 / long)), 6)
+    assert len(list((tmp_path / "cache").glob("random_scales-*.json"))) == 1
+
+    _fresh_process_view(monkeypatch)
+
+    def no_mesh(path):
+        raise AssertionError(f"loaded {path}")
+
+    monkeypatch.setattr(objects, "_mesh_vertices", no_mesh)
+    assert objects.random_set(0, 12) == cold
+    assert objects.random_urdf(5) == cold[5]
+
+
+def test_an_edited_mesh_is_measured_again(tmp_path, monkeypatch):
+    import shutil
+
+    from spartn.sim import objects
+
+    monkeypatch.setenv("SPARTN_CACHE", str(tmp_path / "cache"))
+    fake = tmp_path / "pybullet_data"
+    shutil.copytree(data_path() / "random_urdfs" / "001", fake / "random_urdfs" / "001")
+    monkeypatch.setattr(objects, "data_path", lambda: fake)
+    _fresh_process_view(monkeypatch)
+    before = objects.random_urdf(1)
+    assert before.scale < 1.0  # so a 3x larger mesh gets a 3x smaller scale
+    mesh = next((fake / "random_urdfs" / "001").glob("*.obj"))
+    lines = [" ".join(["v"] + [repr(3.0 * float(x)) for x in line.split()[1:4]]) if line.startswith("v ") else line
+             for line in mesh.read_text().splitlines()]
+    mesh.write_text("\n".join(lines) + "\n")
+    _fresh_process_view(monkeypatch)
+    after = objects.random_urdf(1)
+    assert abs(after.scale - before.scale / 3.0) < 2e-6
+    _fresh_process_view(monkeypatch)
+    assert objects.random_urdf(1) == after  # and the new scale is what the cache now holds
