@@ -1,4 +1,5 @@
-"""``spartn bench …``: benchmarks that print measured numbers (collect, nerf, augment, policy, poses)."""
+"""``spartn bench …``: benchmarks that print measured numbers (collect, nerf, augment, policy, poses), and ``cost``:
+what a profile costs at those numbers."""
 
 from __future__ import annotations
 
@@ -240,3 +241,57 @@ def bench_poses_cmd(
         line += (f"; PSNR exact {m['psnr_exact']:.2f} / colmap {m['psnr_colmap']:.2f} / "
                  f"noisy {m['psnr_noisy']:.2f} dB")
     typer.echo(line)
+
+
+@bench_app.command("cost")
+def bench_cost_cmd(
+    profile: Annotated[str, typer.Option(help="Profile name (quick, paper-lite, paper, …) or a .toml file.")] = "paper",
+    units: Annotated[Path | None, typer.Option(help="Measured per-unit costs (default: "
+                                               "docs/runs/paper-cost/units.json).")] = None,
+    overrides: Annotated[list[str] | None, typer.Option("--set", help="section.key=value, as `spartn experiment`.")]
+    = None,
+    gpu_check: Annotated[Path | None, typer.Option(help="A file holding scripts/gpu_check.sh's JSON line: its GPU "
+                                                   "rates join the units.")] = None,
+    cores: Annotated[int | None, typer.Option(min=1, help="Also print the wall hours on this many busy cores.")]
+    = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+):
+    """A profile's cost per stage (units, CPU core-hours, GPU-hours, disk, peak RAM) from measured unit costs."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from spartn.bench.cost import DEFAULT_UNITS, estimate, load_units, table_rows, units_from_gpu_check
+    from spartn.experiments.config import load_profile
+
+    path = units or DEFAULT_UNITS
+    rates = load_units(path)
+    if gpu_check is not None:
+        try:
+            lines = [ln for ln in gpu_check.read_text().splitlines() if ln.strip().startswith("{")]
+            rates.update(units_from_gpu_check(json.loads(lines[-1])))
+        except (OSError, IndexError, ValueError) as err:
+            raise SpartnInputError(f"--gpu-check {gpu_check}: {err or 'no JSON line'}") from None
+    try:
+        config = load_profile(profile, overrides or [])
+        result = estimate(config, rates)
+    except (KeyError, ValueError) as err:
+        if isinstance(err, SpartnInputError):
+            raise
+        raise SpartnInputError(f"--profile {profile}: {err}") from None
+    result["units_file"] = str(path)
+    if as_json:
+        typer.echo(json.dumps(result))
+        return
+    table = Table(title=f"spartn bench cost: {result['profile']} ({path})")
+    for col in ["stage", "units", "CPU core-hours", *([f"wall h on {cores} cores"] if cores else []), "GPU-hours",
+                "disk", "peak RAM (1 process)"]:
+        table.add_column(col, justify="left" if col in ("stage", "units") else "right")
+    for row in table_rows(result, cores):
+        table.add_row(*row)
+    console = Console()
+    console.print(table)
+    for name, s in result["stages"].items():
+        for note in s["notes"]:
+            console.print(f"{name}: {note}")
+    if result["missing"]:
+        console.print("not measured: " + ", ".join(result["missing"]))
