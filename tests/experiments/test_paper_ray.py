@@ -1,10 +1,11 @@
 """The `paper` profile end to end at a toy size on `--ray local`, on the CPU (issue 21's "done when").
 
 The bundled profile, shrunk only through `--set` (and `--workers 1`, `--device cpu`, the flags its header names for a
-machine without CUDA), runs every method it lists. Every unit of the NeRF, augment, train, DAgger and eval stages is a
-Ray task: each ran in a Ray worker process, asked for its stage's `[resources]` with no GPU share, and the leaky
-stages (DAgger, eval) got a fresh worker per task. The collection runs on the local pool (`--workers`) and the report
-in the driver, as on any `--ray` run. No GPU is visible, to the driver or to Ray.
+machine without CUDA), runs every method it lists. Every unit of the collect, NeRF, augment, train, DAgger and eval
+stages is a Ray task (an episode of the expert and of the DART collection, a field, a demo's augmented set, a policy,
+an evaluation): each ran in a Ray worker process, asked for its stage's `[resources]` with no GPU share, and the leaky
+stages (DAgger, eval) got a fresh worker per task. The report runs in the driver, as on any `--ray` run. No GPU is
+visible, to the driver or to Ray.
 
 The toy trains the conv encoder (`train.encoder=conv`, the CPU default), not the profile's ResNet-18: with ResNet-18
 every Ray worker imports torchvision (~4 s of CPU here) and writes or reads ~140 MB checkpoints (1.5 GB a run): the
@@ -49,7 +50,8 @@ TOY = [
 ]
 
 #: The Ray stages of the runner, by the progress label map_jobs gets, and their [resources] entry.
-STAGE_OF = {"fitting fields": "nerf", "augment (homography)": "augment", "augment (nerf)": "augment",
+STAGE_OF = {"collect": "collect", "collect (DART)": "collect", "fitting fields": "nerf",
+            "augment (homography)": "augment", "augment (nerf)": "augment",
             "augment (oracle)": "augment", "train": "train", "dagger": "dagger", "eval": "eval"}
 
 
@@ -113,7 +115,8 @@ def test_the_paper_profile_runs_end_to_end_on_ray_local_on_the_cpu(tmp_path, mon
     by_desc = {c["desc"]: c for c in calls}
     assert sorted(by_desc) == sorted(STAGE_OF) and len(calls) == len(STAGE_OF)
     n_bc = sum(parse_method(m).data != "dagger" for m in methods)
-    expected_jobs = {"fitting fields": 1, "augment (homography)": 1, "augment (nerf)": 1, "augment (oracle)": 1,
+    expected_jobs = {"collect": 1, "collect (DART)": 1, "fitting fields": 1, "augment (homography)": 1,
+                     "augment (nerf)": 1, "augment (oracle)": 1,
                      "train": n_bc, "dagger": 1, "eval": len(methods)}
     assert {d: c["jobs"] for d, c in by_desc.items()} == expected_jobs
     for desc, c in by_desc.items():
@@ -124,6 +127,8 @@ def test_the_paper_profile_runs_end_to_end_on_ray_local_on_the_cpu(tmp_path, mon
         assert all(res == {"CPU": stage["cpus"]} for res in c["assigned"]), (desc, c["assigned"])
         if STAGE_OF[desc] in ("dagger", "eval"):  # leaky: a fresh worker process per task
             assert c["request"]["max_calls"] == 1 and len(set(c["pids"])) == len(c["pids"]), desc
+        else:  # a collect worker keeps its scene across episodes; the other stages' workers are reused too
+            assert "max_calls" not in c["request"], desc
 
     # the CPU reached every training, in the Ray workers
     config = json.loads((out / "config.json").read_text())
