@@ -244,3 +244,60 @@ def _map_ray(fn, jobs, workers, ray_address, request, desc, quiet) -> list[Any]:
     finally:
         if started:
             ray.shutdown()
+
+
+# ---------------------------------------------------------------------- remote clusters: the shared run folder
+def _reads_token(job: tuple[str, str]) -> tuple[str, bool]:
+    """(this node's address, whether ``path`` holds ``text`` here): a Ray task pinned to one node."""
+    import ray
+
+    path, text = job
+    try:
+        with open(path) as f:
+            seen = f.read() == text
+    except OSError:
+        seen = False
+    return ray.util.get_node_ip_address(), seen
+
+
+def nodes_without(path: str, text: str) -> list[str]:
+    """The addresses of the alive Ray nodes (of the cluster this process is connected to) on which ``path`` does
+    not hold ``text``: one zero-CPU task pinned to each node reads it."""
+    import ray
+    from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+
+    remote = ray.remote(num_cpus=0)(_reads_token)
+    refs = [remote.options(scheduling_strategy=NodeAffinitySchedulingStrategy(node["NodeID"], soft=False))
+            .remote((path, text)) for node in ray.nodes() if node.get("Alive")]
+    return sorted(ip for ip, seen in ray.get(refs) if not seen)
+
+
+def check_shared_folder(folder, ray_address: str | None) -> None:
+    """On a remote cluster (``ray_address`` neither None nor ``"local"``), fail before any task runs unless every
+    node sees ``folder`` at this same absolute path: nothing is shipped through Ray, tasks read their inputs and
+    write their outputs there. Writes a token file there, has one task on each node read it, removes it; raises
+    ``ValueError`` (one line, naming the nodes) otherwise. A no-op without Ray or on ``--ray local``."""
+    if ray_address is None or ray_address == "local":
+        return
+    import uuid
+    from pathlib import Path
+
+    import ray
+
+    folder = Path(folder).resolve()
+    folder.mkdir(parents=True, exist_ok=True)
+    token = folder / f".spartn-shared-check-{uuid.uuid4().hex}"
+    text = f"{os.uname().nodename} {token}"
+    token.write_text(text)
+    started = not ray.is_initialized()
+    if started:
+        ray.init(address=ray_address, include_dashboard=False, log_to_driver=False)
+    try:
+        missing = nodes_without(str(token), text)
+    finally:
+        token.unlink(missing_ok=True)
+        if started:
+            ray.shutdown()
+    if missing:
+        raise ValueError(f"--ray {ray_address}: node(s) {', '.join(missing)} do not see {folder} (nothing is shipped "
+                         "through Ray: the run folder must be on a filesystem every node mounts at the same path)")

@@ -183,3 +183,34 @@ def test_usable_threads_never_exceed_the_cores_this_process_may_use(monkeypatch)
     assert usable_threads(None) == 1 and usable_threads(0) == 1
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: set(range(16)), raising=False)
     assert usable_threads(4) == 4
+
+
+def test_every_node_is_asked_whether_it_sees_the_run_folder(tmp_path, ray_cluster):
+    from spartn.distributed import nodes_without
+
+    token = tmp_path / "token"
+    token.write_text("abc")
+    assert nodes_without(str(token), "abc") == []
+    assert len(nodes_without(str(token), "another run's token")) == 1  # the one node of this cluster
+    assert len(nodes_without(str(tmp_path / "absent"), "abc")) == 1
+
+
+def test_a_remote_cluster_that_does_not_see_the_run_folder_fails_in_one_line_and_leaves_no_token(
+        tmp_path, ray_cluster, monkeypatch):
+    import spartn.distributed as dist
+
+    seen = {}
+
+    def one_node_blind(path, text):
+        seen["token"] = (path, open(path).read() == text)  # the driver wrote it before asking
+        return ["10.0.0.7"]
+
+    monkeypatch.setattr(dist, "nodes_without", one_node_blind)
+    with pytest.raises(ValueError, match=r"^--ray 10\.0\.0\.1:6379: node\(s\) 10\.0\.0\.7 do not see .*run") as err:
+        dist.check_shared_folder(tmp_path / "run", "10.0.0.1:6379")
+    assert "\n" not in str(err.value) and seen["token"][1]
+    assert not list((tmp_path / "run").iterdir())  # the token is gone
+    # Without Ray, or on our own local cluster, there is nothing to check and nothing is written.
+    for address in (None, "local"):
+        dist.check_shared_folder(tmp_path / "none", address)
+    assert not (tmp_path / "none").exists()

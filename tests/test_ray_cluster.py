@@ -65,3 +65,11 @@ def test_stage_requests_on_two_gpu_nodes(two_nodes):
     with pytest.raises(ValueError, match="ask Ray for 0 GPUs"):
         map_jobs(report, jobs, workers=4, ray_address=two_nodes.address, quiet=True,
                  resources=Resources(gpus=0), device="cuda")
+
+
+def test_every_node_of_the_cluster_sees_a_shared_run_folder(two_nodes, tmp_path):
+    from spartn.distributed import check_shared_folder, nodes_without
+
+    check_shared_folder(tmp_path / "run", two_nodes.address)  # one machine: both nodes share its disk
+    assert not list((tmp_path / "run").iterdir())
+    assert len(nodes_without(str(tmp_path / "run" / "absent"), "x")) == 2  # one task on each node asked

@@ -134,7 +134,7 @@ def augment(
         DatasetError: the source is not demonstrations, a demo is missing, the window selects no step.
         StaleArtefactError: a cached field was fitted on other inputs (and no refit): nothing is written.
     """
-    from spartn.distributed import map_jobs, spread_devices, task_threads
+    from spartn.distributed import check_shared_folder, map_jobs, spread_devices, task_threads
     from spartn.nerf.train import device_kind
 
     params = params or AugmentParams()
@@ -145,6 +145,7 @@ def augment(
     if out.resolve() == dataset.resolve():
         raise ValueError(f"{out}: the augmented set must not overwrite its source dataset")
     validate(dataset, kind="demonstrations")
+    check_shared_folder(out.parent, ray_address)  # the tasks read the demos and write their shards there
     meta = read_meta(dataset)
     names = _selected_demos(dataset, demos)
     _check_window(dataset, names, params.steps)

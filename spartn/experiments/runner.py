@@ -290,7 +290,7 @@ def run_experiment(
     ``device`` (``--device``) sets ``nerf.device`` and ``train.device`` before ``overrides`` apply: where fields
     are fitted and rendered, and where BC and DAgger train. Evaluation rollouts run their policy on the CPU.
     """
-    from spartn.distributed import map_jobs, spread_devices, task_threads
+    from spartn.distributed import check_shared_folder, map_jobs, spread_devices, task_threads
 
     pre = [f"nerf.device={device}", f"train.device={device}"] if device is not None else []
     config = load_profile(profile, pre + list(overrides or []))
@@ -310,6 +310,7 @@ def run_experiment(
     weights_key = _weights_digest(recipe)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    check_shared_folder(out, ray_address)  # a remote cluster must see the run folder: before any output
     write_text(out / "config.json", json.dumps(config, indent=2))
     cache = Cache(out, force)
     exp, col, aug_cfg, tr, ev = (config[k] for k in ("experiment", "collect", "augment", "train", "eval"))
@@ -587,7 +588,7 @@ def run_experiment(
 
     # ---- eval ---------------------------------------------------------------------------------------------
     def eval_stage():
-        jobs, digests = [], {}
+        jobs, digests, planned = [], {}, []
         # One thread on a local pool (the simulator, not torch, is the cost); on Ray the task's CPUs.
         eval_threads = task_threads(1, ray_address, resources["eval"]) if ray_address is not None else 1
         for set_name in ev["sets"]:
@@ -599,6 +600,7 @@ def run_experiment(
             for m in methods:
                 for seed in seeds:
                     unit = out / "eval" / m.name / f"seed_{seed}" / set_name
+                    planned.append(unit)
                     ckpt = marked_checkpoint(policy_dir(m, seed))
                     job = {
                         "checkpoint": ckpt,
@@ -621,6 +623,10 @@ def run_experiment(
         results = map_jobs(_eval_job, jobs, workers=workers, ray_address=ray_address, desc="eval", quiet=quiet,
                            fresh_process=True,  # pybullet leaks ~10 MB per episode
                            resources=resources["eval"], device="cpu")
+        # The report reads these files: one a task wrote where this process cannot see it is an error, not a gap.
+        if missing := [u for u in planned if not (u / "results.json").exists()]:
+            raise RuntimeError(f"eval: {len(missing)} evaluation(s) finished but wrote no results.json here, e.g. "
+                               f"{missing[0]} (on --ray ADDRESS the run folder must be shared by every node)")
         return {"episodes": sum(len(r["trials"]) for r in results), "cached": not jobs}
 
     timed("eval", eval_stage)

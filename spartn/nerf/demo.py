@@ -263,7 +263,7 @@ def fit_many(dataset_path, demos: list[int] | None, out_dir, config: FieldConfig
         StaleArtefactError: before any fit, when ``out_dir`` holds a field of other inputs and not ``refit``.
     """
     from spartn.data import demo_key, demo_names, validate
-    from spartn.distributed import map_jobs, spread_devices, task_threads
+    from spartn.distributed import check_shared_folder, map_jobs, spread_devices, task_threads
 
     validate(dataset_path, kind="demonstrations")
     config = config or FieldConfig()
@@ -276,6 +276,7 @@ def fit_many(dataset_path, demos: list[int] | None, out_dir, config: FieldConfig
             raise DatasetError(dataset_path, demo_key(missing[0]), None, "no such demo in the file")
         names = [demo_key(i) for i in demos]
     out_dir = Path(out_dir)
+    check_shared_folder(out_dir, ray_address)  # the tasks read the demos and write the fields there
     step_list = None if steps is None else list(map(int, steps))
     # Refuse before fitting any. (A field fitted on another device kind than asked is refitted, like one fitted
     # with other settings: CPU and CUDA fields differ in their last bits.)

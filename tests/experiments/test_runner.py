@@ -184,7 +184,10 @@ def _fake_stages(monkeypatch, calls: list):
 
     def evaluate(policy, objects, trials, seed, out_dir, **kw):
         calls.append(("eval", Path(out_dir).parent.parent.name))
-        return {"success_rate": 0.5, "trials": [{}] * trials}
+        result = {"success_rate": 0.5, "trials": [{}] * trials}
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        (Path(out_dir) / "results.json").write_text(_json.dumps(result))  # as the real one does: the runner checks
+        return result
 
     def write_report(out, config, methods, seeds, timings, policy_dir):
         calls.append(("report", "report"))
@@ -236,6 +239,21 @@ def test_a_changed_setting_reruns_exactly_the_stages_downstream_of_it(tmp_path, 
                                       ("eval", "spartn")}
     assert rerun("collect.episodes=3") == everything
     assert rerun() == set()
+
+
+def test_an_evaluation_whose_results_the_driver_cannot_see_fails_the_run(tmp_path, monkeypatch):
+    """A task on a node without the shared run folder writes results.json there; the report would skip the seed."""
+    import spartn.eval.rollout
+
+    calls: list = []
+    _fake_stages(monkeypatch, calls)
+    monkeypatch.setattr(spartn.eval.rollout, "evaluate",
+                        lambda policy, objects, trials, seed, out_dir, **kw: {"success_rate": 0.5, "trials": [{}]})
+    with pytest.raises(RuntimeError, match=r"^eval: 1 evaluation\(s\) finished but wrote no results.json here"):
+        run_experiment("quick", tmp_path / "run", overrides=["methods.run=['bc']", "experiment.seeds=[0]",
+                                                             "eval.sets=['heldout-ood']", "experiment.workers=1"],
+                       quiet=True)
+    assert ("report", "report") not in calls
 
 
 def test_other_simulator_code_recollects_and_only_changed_demos_rerun_the_rest(tmp_path, monkeypatch):
