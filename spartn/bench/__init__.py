@@ -6,6 +6,7 @@ times a stage, to say how well it works.
 * :mod:`spartn.bench.augment` — ``spartn bench augment`` (frames/s of each synthesizer);
 * :mod:`spartn.bench.policy` — ``spartn bench policy`` (act latency, training steps/s);
 * :mod:`spartn.bench.collect` — ``spartn bench collect`` (collection and render speed);
+* :mod:`spartn.bench.cost` — ``spartn bench cost`` (a profile's work per stage at measured per-unit costs);
 * :mod:`spartn.bench.gpu` — ``scripts/gpu_check.sh`` (the GPU smoke check: fields, renders and BC on CUDA, timed);
 * :mod:`spartn.bench.scenes` — synthetic PyBullet scenes with ground truth, the fixtures of the stage tests.
 

@@ -47,7 +47,7 @@ OPTIONAL_KEYS = {
     "nerf": ("device", "scan"),
     "augment": ("label", "label_k"),
     "train": ("device", "ema", "lr_schedule", "grad_clip", "keep", "weights"),
-    "resources": ("collect", "nerf", "augment", "train", "dagger", "eval"),
+    "resources": ("collect", "nerf", "augment", "train", "dagger", "eval", "report"),
 }
 
 

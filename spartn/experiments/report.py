@@ -121,20 +121,33 @@ def capped_failures(out: Path, methods, seeds, sets) -> dict:
     return table
 
 
-def action_error_table(out: Path, methods, seeds, data: Path, policy_dir) -> dict:
+def _action_error_job(job: dict) -> dict:
+    """One policy's offline action error on the data file, written to its cache file (a farm job)."""
+    from spartn.distributed import usable_threads
+    from spartn.policy import Policy
+    from spartn.policy.offline import action_errors
+
+    errors = action_errors(Policy.load(job["checkpoint"], threads=usable_threads(job["threads"])), job["data"])
+    write_text(job["cache"], json.dumps({"key": job["key"], "errors": errors}))
+    return errors
+
+
+def action_error_table(out: Path, methods, seeds, data: Path, policy_dir, workers: int = 1,
+                       ray_address: str | None = None, resources=None) -> dict:
     """``{method: mean over seeds of spartn.policy.offline.action_errors}`` on ``data`` (cached per policy).
 
     Each policy's numbers are cached in ``eval/<method>/seed_<s>/action_error.json`` next to its evaluations,
     keyed on the checkpoint's content and the data file's name, size and mtime, so re-making a report costs
-    nothing, also after the run folder was moved.
+    nothing, also after the run folder was moved. The policies not cached are one job each on the runner's farm
+    (:func:`spartn.distributed.map_jobs`: ``workers`` local processes, or Ray tasks asking for ``resources``), one
+    torch thread each off Ray, as when the driver ran them one by one.
     """
+    from spartn.distributed import map_jobs, task_threads
     from spartn.experiments.cache import file_digest, marked_checkpoint
-    from spartn.policy import Policy
-    from spartn.policy.offline import action_errors
 
-    table: dict = {}
+    rows: dict[str, list] = {}
+    jobs = []
     for m in methods:
-        rows = []
         for seed in seeds:
             done = policy_dir(m, seed) / "done.json"
             if not done.exists():
@@ -143,15 +156,20 @@ def action_error_table(out: Path, methods, seeds, data: Path, policy_dir) -> dic
             key = {"checkpoint_sha256": file_digest(ckpt), "data": Path(data).name,
                    "data_size": os.path.getsize(data), "data_mtime": os.path.getmtime(data)}
             cache = out / "eval" / m.name / f"seed_{seed}" / "action_error.json"
+            slot = rows.setdefault(m.name, [])
             if cache.exists() and (c := json.loads(cache.read_text())).get("key") == key:
-                rows.append(c["errors"])
+                slot.append(c["errors"])
                 continue
-            errors = action_errors(Policy.load(ckpt, threads=1), data)
-            write_text(cache, json.dumps({"key": key, "errors": errors}))
-            rows.append(errors)
-        if rows:
-            table[m.name] = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
-    return table
+            slot.append(None)
+            jobs.append(((m.name, len(slot) - 1), {"checkpoint": str(ckpt), "data": str(data), "cache": str(cache),
+                                                   "key": key}))
+    threads = task_threads(workers, ray_address, resources) if ray_address is not None else 1
+    results = map_jobs(_action_error_job, [{**job, "threads": threads} for _, job in jobs], workers=workers,
+                       ray_address=ray_address, desc="offline action error", quiet=True, resources=resources,
+                       device="cpu")
+    for ((name, i), _), errors in zip(jobs, results, strict=True):
+        rows[name][i] = errors
+    return {name: {k: float(np.mean([r[k] for r in rs])) for k in rs[0]} for name, rs in rows.items() if rs}
 
 
 def diagnostics_markdown(capped: dict, errors: dict, methods, sets, data_name: str) -> list[str]:
@@ -318,10 +336,13 @@ def plot_fidelity(audit: dict, path: Path) -> None:
     plt.close(fig)
 
 
-def write_report(out: Path, config: dict, methods, seeds, timings: dict, policy_dir) -> dict:
+def write_report(out: Path, config: dict, methods, seeds, timings: dict, policy_dir, workers: int = 1,
+                 ray_address: str | None = None, resources=None) -> dict:
     """Write results.json, results.md and the plots under ``out/report``; returns results.json's content.
 
     ``policy_dir(method, seed)`` is the runner's folder for a policy (its ``done.json`` names the checkpoint).
+    ``workers``, ``ray_address``, ``resources``: where the offline action errors not yet cached are computed
+    (:func:`action_error_table`); the tables themselves are made here.
     """
     out = Path(out)
     sets = list(config["eval"]["sets"])
@@ -339,7 +360,8 @@ def write_report(out: Path, config: dict, methods, seeds, timings: dict, policy_
     capped = capped_failures(out, methods, seeds, sets)
     # Offline action error on DART's demos: states off the expert's path, labelled by the expert.
     data = next((p for p in (out / "collect" / "dart.hdf5", out / "collect" / "demos.hdf5") if p.exists()), None)
-    errors = action_error_table(out, methods, seeds, data, policy_dir) if data is not None else {}
+    errors = action_error_table(out, methods, seeds, data, policy_dir, workers, ray_address, resources) \
+        if data is not None else {}
     results = {"profile": config["experiment"].get("profile"), "methods": table, "gate": gate, "timings": timings,
                "config": config,
                "diagnostics": {"capped_failure_fraction": capped, "action_error": errors,

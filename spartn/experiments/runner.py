@@ -116,7 +116,7 @@ def _augment_unit_key(col: dict, nerf_cfg: dict, aug_cfg: dict, synth: str) -> d
 
 
 #: Stages whose Ray tasks a profile's ``[resources]`` table sizes (:class:`spartn.distributed.Resources`).
-RESOURCE_STAGES = ("collect", "nerf", "augment", "train", "dagger", "eval")
+RESOURCE_STAGES = ("collect", "nerf", "augment", "train", "dagger", "eval", "report")
 
 
 def _device(value, where: str) -> str:
@@ -635,7 +635,8 @@ def run_experiment(
     from spartn.experiments.report import write_report
 
     t0 = time.perf_counter()
-    results = write_report(out, config, methods, seeds, timings, policy_dir=policy_dir)
+    results = write_report(out, config, methods, seeds, timings, policy_dir=policy_dir, workers=workers,
+                           ray_address=ray_address, resources=resources["report"])
     timings["report"] = {"seconds": round(time.perf_counter() - t0, 1)}
     write_text(timings_path, json.dumps(timings, indent=2))
     return results

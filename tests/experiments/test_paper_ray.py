@@ -52,7 +52,8 @@ TOY = [
 #: The Ray stages of the runner, by the progress label map_jobs gets, and their [resources] entry.
 STAGE_OF = {"collect": "collect", "collect (DART)": "collect", "fitting fields": "nerf",
             "augment (homography)": "augment", "augment (nerf)": "augment",
-            "augment (oracle)": "augment", "train": "train", "dagger": "dagger", "eval": "eval"}
+            "augment (oracle)": "augment", "train": "train", "dagger": "dagger", "eval": "eval",
+            "offline action error": "report"}
 
 
 @pytest.fixture
@@ -117,7 +118,8 @@ def test_the_paper_profile_runs_end_to_end_on_ray_local_on_the_cpu(tmp_path, mon
     n_bc = sum(parse_method(m).data != "dagger" for m in methods)
     expected_jobs = {"collect": 1, "collect (DART)": 1, "fitting fields": 1, "augment (homography)": 1,
                      "augment (nerf)": 1, "augment (oracle)": 1,
-                     "train": n_bc, "dagger": 1, "eval": len(methods)}
+                     "train": n_bc, "dagger": 1, "eval": len(methods),
+                     "offline action error": len(methods)}
     assert {d: c["jobs"] for d, c in by_desc.items()} == expected_jobs
     for desc, c in by_desc.items():
         stage = profile["resources"][STAGE_OF[desc]]

@@ -189,7 +189,7 @@ def _fake_stages(monkeypatch, calls: list):
         (Path(out_dir) / "results.json").write_text(_json.dumps(result))  # as the real one does: the runner checks
         return result
 
-    def write_report(out, config, methods, seeds, timings, policy_dir):
+    def write_report(out, config, methods, seeds, timings, policy_dir, **farm):
         calls.append(("report", "report"))
         return {"methods": {}}
 
@@ -441,8 +441,8 @@ def test_devices_key_only_what_they_change_and_the_cpu_keys_as_before(tmp_path, 
     assert rerun("quick", "nerf.device=cpu", device="cuda") == spartn
     with pytest.raises(ValueError, match="train.device='gpu': not a torch device"):
         rerun("quick", "train.device=gpu")
-    with pytest.raises(ValueError,
-                       match=r"no key 'fit' in \[resources\] \(have collect, nerf, augment, train, dagger, eval\)"):
+    with pytest.raises(ValueError, match=r"no key 'fit' in \[resources\] "
+                                         r"\(have collect, nerf, augment, train, dagger, eval, report\)"):
         rerun("quick", "resources.fit={cpus=2}")
     with pytest.raises(ValueError, match=r"resources\.nerf: unknown key\(s\) gpu"):
         rerun("quick", "resources.nerf={gpu=1}")
