@@ -272,11 +272,16 @@ def nodes_without(path: str, text: str) -> list[str]:
     return sorted(ip for ip, seen in ray.get(refs) if not seen)
 
 
+_SHARED: dict[str, set] = {}  # cluster address → the folders this process found every node sees
+
+
 def check_shared_folder(folder, ray_address: str | None) -> None:
     """On a remote cluster (``ray_address`` neither None nor ``"local"``), fail before any task runs unless every
     node sees ``folder`` at this same absolute path: nothing is shipped through Ray, tasks read their inputs and
     write their outputs there. Writes a token file there, has one task on each node read it, removes it; raises
-    ``ValueError`` (one line, naming the nodes) otherwise. A no-op without Ray or on ``--ray local``."""
+    ``ValueError`` (one line, naming the nodes) otherwise. A no-op without Ray or on ``--ray local``, and for a
+    folder inside one already checked on that cluster (the experiment checks its run folder, then its stages
+    their sub-folders)."""
     if ray_address is None or ray_address == "local":
         return
     import uuid
@@ -285,6 +290,9 @@ def check_shared_folder(folder, ray_address: str | None) -> None:
     import ray
 
     folder = Path(folder).resolve()
+    checked = _SHARED.setdefault(ray_address, set())
+    if any(f == folder or f in folder.parents for f in checked):
+        return
     folder.mkdir(parents=True, exist_ok=True)
     token = folder / f".spartn-shared-check-{uuid.uuid4().hex}"
     text = f"{os.uname().nodename} {token}"
@@ -301,3 +309,4 @@ def check_shared_folder(folder, ray_address: str | None) -> None:
     if missing:
         raise ValueError(f"--ray {ray_address}: node(s) {', '.join(missing)} do not see {folder} (nothing is shipped "
                          "through Ray: the run folder must be on a filesystem every node mounts at the same path)")
+    checked.add(folder)

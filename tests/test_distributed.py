@@ -206,6 +206,7 @@ def test_a_remote_cluster_that_does_not_see_the_run_folder_fails_in_one_line_and
         return ["10.0.0.7"]
 
     monkeypatch.setattr(dist, "nodes_without", one_node_blind)
+    monkeypatch.setattr(dist, "_SHARED", {})
     with pytest.raises(ValueError, match=r"^--ray 10\.0\.0\.1:6379: node\(s\) 10\.0\.0\.7 do not see .*run") as err:
         dist.check_shared_folder(tmp_path / "run", "10.0.0.1:6379")
     assert "\n" not in str(err.value) and seen["token"][1]
@@ -214,3 +215,19 @@ def test_a_remote_cluster_that_does_not_see_the_run_folder_fails_in_one_line_and
     for address in (None, "local"):
         dist.check_shared_folder(tmp_path / "none", address)
     assert not (tmp_path / "none").exists()
+
+
+def test_a_folder_inside_one_found_shared_is_not_asked_again(tmp_path, ray_cluster, monkeypatch):
+    """The experiment checks its run folder, then collect, fit-nerf and augment their sub-folders of it."""
+    import spartn.distributed as dist
+
+    asked = []
+    monkeypatch.setattr(dist, "nodes_without", lambda path, text: asked.append(path) or [])
+    monkeypatch.setattr(dist, "_SHARED", {})
+    dist.check_shared_folder(tmp_path / "run", "10.0.0.1:6379")
+    dist.check_shared_folder(tmp_path / "run" / "collect", "10.0.0.1:6379")
+    dist.check_shared_folder(tmp_path / "run", "10.0.0.1:6379")
+    assert len(asked) == 1
+    dist.check_shared_folder(tmp_path / "other", "10.0.0.1:6379")  # a sibling, and another cluster, are asked
+    dist.check_shared_folder(tmp_path / "run", "10.0.0.2:6379")
+    assert len(asked) == 3

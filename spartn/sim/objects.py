@@ -228,7 +228,7 @@ def random_specs(ids: list[int]) -> list[ObjectSpec]:
     entries = _SCALES.setdefault(str(cache), _read_entries(cache))
     out, new = [], {}
     for i in ids:
-        path, name = str(data_path() / "random_urdfs" / f"{i:03d}" / f"{i:03d}.urdf"), f"random_{i:03d}"
+        path, name = _random_path(i), f"random_{i:03d}"
         scale = _cached_scale(entries, name, path)
         if scale is None:
             v = _mesh_vertices(path)
