@@ -11,6 +11,7 @@ import pytest
 import torch
 
 from spartn.distributed import Resources, default_num_gpus, map_jobs, ray_request, spread_devices, task_threads
+from tests.ray_local import local_ray
 
 
 def square_plus_seed(job):
@@ -29,15 +30,9 @@ JOBS = [{"x": i, "seed": 10 + i} for i in range(5)]
 
 @pytest.fixture(scope="module")
 def ray_cluster(tmp_path_factory):
-    # Before the import: ray reads its auth mode once, when first imported. With token auth the client would
-    # also write a token into ~/.ray, and the tests write nothing to the home folder.
-    os.environ["RAY_AUTH_MODE"] = "disabled"
-    ray = pytest.importorskip("ray")
-    tmp = tmp_path_factory.mktemp("ray")
-    ray.init(num_cpus=2, include_dashboard=False, _temp_dir=str(tmp), log_to_driver=False,
-             runtime_env={"env_vars": {"RAY_AUTH_MODE": "disabled"}})
-    yield ray
-    ray.shutdown()
+    with local_ray(tmp_path_factory.mktemp("ray"), 2,
+                   runtime_env={"env_vars": {"RAY_AUTH_MODE": "disabled"}}) as ray:
+        yield ray
 
 
 def test_serial_and_pool_agree_in_job_order():

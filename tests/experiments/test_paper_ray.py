@@ -24,6 +24,7 @@ import pytest
 
 from spartn.experiments import load_profile, parse_method
 from tests.cli_run import run_main
+from tests.ray_local import local_ray
 
 pytestmark = pytest.mark.slow
 
@@ -62,14 +63,8 @@ def cpu_ray(tmp_path_factory, monkeypatch):
     stage would otherwise start and stop its own: 9-15 s each beside other jobs here). 4 CPUs: the profile's train
     tasks ask for 4 (so would the cluster `--ray local --workers 1` starts for the train stage)."""
     monkeypatch.setenv("CUDA_VISIBLE_DEVICES", "")  # no GPU for the driver, nor for the workers it starts
-    os.environ["RAY_AUTH_MODE"] = "disabled"  # before the import (see tests/test_distributed.py)
-    ray = pytest.importorskip("ray")
-    if ray.is_initialized():
-        ray.shutdown()
-    ray.init(num_cpus=4, num_gpus=0, include_dashboard=False, log_to_driver=False,
-             _temp_dir=str(tmp_path_factory.mktemp("ray")))  # the workers inherit both variables
-    yield ray
-    ray.shutdown()
+    with local_ray(tmp_path_factory.mktemp("ray"), 4, num_gpus=0) as ray:  # the workers inherit both variables
+        yield ray
 
 
 def test_the_paper_profile_runs_end_to_end_on_ray_local_on_the_cpu(tmp_path, monkeypatch, capsys, cpu_ray):

@@ -20,6 +20,7 @@ from spartn.sim.benchmarks import scene_config
 from spartn.sim.collect import collect
 from spartn.sim.objects import resolve_objects
 from tests.cli_run import run_main
+from tests.ray_local import local_ray
 
 pytestmark = pytest.mark.slow
 
@@ -30,14 +31,8 @@ ARGS = dict(objects=resolve_objects(OBJECTS), episodes=EPISODES, seed=SEED, imag
 
 @pytest.fixture(scope="module")
 def ray_cluster(tmp_path_factory):
-    os.environ["RAY_AUTH_MODE"] = "disabled"  # before the import (see tests/test_distributed.py)
-    ray = pytest.importorskip("ray")
-    if ray.is_initialized():
-        ray.shutdown()
-    ray.init(num_cpus=2, num_gpus=0, include_dashboard=False, log_to_driver=False,
-             _temp_dir=str(tmp_path_factory.mktemp("ray")))
-    yield ray
-    ray.shutdown()
+    with local_ray(tmp_path_factory.mktemp("ray"), 2, num_gpus=0) as ray:
+        yield ray
 
 
 @pytest.fixture(scope="module")
