@@ -435,8 +435,9 @@ class RobosuiteScene:
         T_ee_eedes, g = decode_action(a, self.action_scale)
         return self.apply(T_ee_eedes, float(g))
 
-    def apply(self, T_ee_eedes: np.ndarray, gripper: float) -> bool:
-        """:meth:`step` with an un-normalised, unclipped relative action (DART executes noisy ones this way)."""
+    def apply(self, T_ee_eedes: np.ndarray, gripper: float, obey_close: bool = False) -> bool:
+        """:meth:`step` with an un-normalised, unclipped relative action (DART executes noisy ones this way).
+        ``obey_close`` changes nothing: the gripper here always does what g says."""
         if self._done:
             return True
         self._steps += 1

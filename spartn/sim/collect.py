@@ -131,7 +131,10 @@ def run_expert_episode(scene, expert, obj: ObjectSpec, scene_seed: int, dart_rng
                 T_ee_eedes = T_ee_eedes @ eps
                 perturbed = True
         noisy.append(perturbed)
-        done = scene.apply(T_ee_eedes, float(g))
+        # The expert's close ends its demo in every close mode. Under "depth" the scene would otherwise ignore it
+        # until the heuristic fires or the step cap: the hand then waits at the grasp, and the demo repeats that
+        # one state with a zero-motion close label to the cap (docs/sim.md, "Idle tails").
+        done = scene.apply(T_ee_eedes, float(g), obey_close=True)
     n = len(actions)
     rewards = np.zeros(n)
     rewards[-1] = float(scene.success)

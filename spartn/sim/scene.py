@@ -422,12 +422,16 @@ class GraspScene:
         T_ee_eedes, g = decode_action(a, self.action_scale)
         return self.apply(T_ee_eedes, float(g))
 
-    def apply(self, T_ee_eedes: np.ndarray, gripper: float) -> bool:
-        """:meth:`step` with an un-normalised, unclipped relative action (DART executes noisy ones this way)."""
+    def apply(self, T_ee_eedes: np.ndarray, gripper: float, obey_close: bool = False) -> bool:
+        """:meth:`step` with an un-normalised, unclipped relative action (DART executes noisy ones this way).
+
+        ``obey_close``: g > 0 closes and lifts in every close mode, as under ``"policy"``. A demonstration runs
+        so (:func:`spartn.sim.collect.run_expert_episode`): the expert's close is the expert's decision, as a
+        GA-DDPG expert episode ends in ``retract`` when its plan does."""
         if self._done:
             return True
         self._steps += 1
-        if gripper > 0 and self.config.close == "policy":
+        if gripper > 0 and (obey_close or self.config.close == "policy"):
             self._grasp_and_lift()
             self._done = True
             return True

@@ -85,3 +85,23 @@ def test_the_depth_heuristic_closes_once_the_object_is_between_the_fingers():
         assert not scene.step(np.zeros(7)) and not scene.step(np.zeros(7))
         assert scene.step(np.zeros(7)) and not scene.success  # the cap: one close on nothing
         assert scene.gripper_qpos().sum() < 0.5 * open_width  # it did close
+
+
+def test_a_demo_ends_at_the_experts_close_in_every_close_mode():
+    """A demonstration runs with ``obey_close``: the expert's close closes and lifts even where the scene's own rule
+    would ignore it. pl10d's expert demo_0 (docs/runs/idle-tails): the expert reaches its grasp and says close at
+    step 20, the depth heuristic does not fire there, and before this rule the hand waited at the grasp and the demo
+    repeated that state with a zero-motion close label to the 40-step cap."""
+    from spartn.sim.collect import run_expert_episode
+
+    obj, seed = resolve_objects("random_037")[0], 2968811710
+    with GraspScene(SceneConfig(close="depth")) as scene:
+        demo = run_expert_episode(scene, Expert(), obj, seed, None)
+        closes = np.flatnonzero(demo.actions[:, 6] > 0)
+        assert demo.success and closes.tolist() == [len(demo.actions) - 1] == [20]
+        # the scene's own rule at that state: the expert's close is ignored, and the heuristic does not fire
+        scene.reset(obj, seed)
+        for action in demo.actions[:-1]:
+            assert not scene.step(action)
+        assert not scene.object_in_gripper()
+        assert not scene.step(demo.actions[-1]) and scene.num_steps == 21
