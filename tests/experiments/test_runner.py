@@ -11,6 +11,7 @@ from spartn.experiments import run_experiment
 
 TINY = [
     "collect.episodes=2",
+    "collect.image_size=32",  # the pipeline at 96 px spent half its time baking the splat renderer's points
     "collect.dart_episodes=1",
     "nerf.steps=20",
     "augment.n_aug=2",
