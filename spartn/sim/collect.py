@@ -133,7 +133,7 @@ def run_expert_episode(scene, expert, obj: ObjectSpec, scene_seed: int, dart_rng
         noisy.append(perturbed)
         # The expert's close ends its demo in every close mode. Under "depth" the scene would otherwise ignore it
         # until the heuristic fires or the step cap: the hand then waits at the grasp, and the demo repeats that
-        # one state with a zero-motion close label to the cap (docs/sim.md, "Idle tails").
+        # one state with a zero-motion close label to the cap (docs/sim.md, the expert table's close row).
         done = scene.apply(T_ee_eedes, float(g), obey_close=True)
     n = len(actions)
     rewards = np.zeros(n)

@@ -87,7 +87,7 @@ def test_the_depth_heuristic_closes_once_the_object_is_between_the_fingers():
         assert scene.gripper_qpos().sum() < 0.5 * open_width  # it did close
 
 
-def test_a_demo_ends_at_the_experts_close_in_every_close_mode():
+def test_a_demo_ends_at_the_experts_close_even_under_the_depth_close():
     """A demonstration runs with ``obey_close``: the expert's close closes and lifts even where the scene's own rule
     would ignore it. pl10d's expert demo_0 (docs/runs/idle-tails): the expert reaches its grasp and says close at
     step 20, the depth heuristic does not fire there, and before this rule the hand waited at the grasp and the demo
