@@ -340,10 +340,9 @@ def collect(objects, episodes: int, seed: int, out, dart: bool = False, workers:
                **({"scan": int(scan)} if scan else {})},
     )
     out = Path(out)
-    if ray_address is not None:
-        from spartn.distributed import check_shared_folder
+    from spartn.distributed import check_shared_folder
 
-        check_shared_folder(out.parent, ray_address)  # the tasks write the shards beside the output
+    check_shared_folder(out.parent, ray_address)  # the tasks write the shards beside the output (no-op off a cluster)
     key = collection_digest(objs, seed, dart, depth, cfg.to_dict(), expert, robosuite, window, scan)
     meta.attrs["collection_hash"] = key
     if _already_collected(out, key, episodes):  # the same command again after it completed: nothing to do
