@@ -14,6 +14,7 @@ import sys
 import numpy as np
 
 from spartn.data import load_demos
+from spartn.data.stats import motion_summary
 from spartn.geometry import decode_action
 from spartn.policy.inference import Policy
 
@@ -28,12 +29,9 @@ images, steps = np.stack(images), np.asarray(steps)
 
 
 def motion(actions):
-    mm, deg = [], []
-    for a in actions:
-        T, _ = decode_action(a, meta.action_scale)
-        mm.append(1000 * np.linalg.norm(T[:3, 3]))
-        deg.append(np.degrees(np.arccos(np.clip((np.trace(T[:3, :3]) - 1) / 2, -1, 1))))
-    return float(np.median(mm)), float(np.median(deg))
+    """(median translation mm, median rotation deg) of (n, 7) normalised commands (spartn info --actions' summary)."""
+    m = motion_summary(decode_action(actions, meta.action_scale)[0])
+    return m["translation_mm"]["median"], m["rotation_deg"]["median"]
 
 
 for path in sys.argv[2:]:
