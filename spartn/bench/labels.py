@@ -20,13 +20,12 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from spartn.augment.labels import LABEL_RULES
 from spartn.augment.pipeline import EXPERT_RULE, AugmentParams, augment_demo
 from spartn.data import load_demos
-from spartn.data.stats import _summary
-from spartn.geometry import decode_action, invert
+from spartn.data.stats import _summary, motion_summary
+from spartn.geometry import decode_action, invert, rotation_angle
 
 
 class _NoRender:
@@ -41,14 +40,13 @@ class _NoRender:
         return np.zeros((len(np.asarray(T_world_cam).reshape(-1, 4, 4)), *self.shape), np.uint8)
 
 
-def _motion(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(n, 4, 4) → (rotation angle in degrees, translation norm in mm), each (n,)."""
-    return (np.rad2deg(Rotation.from_matrix(T[:, :3, :3]).magnitude()),
-            1000.0 * np.linalg.norm(T[:, :3, 3], axis=1))
-
-
 def _rounded(d: dict, digits: int = 2) -> dict:
     return {k: (None if v is None else round(v, digits)) for k, v in d.items()}
+
+
+def _rounded_motion(T: np.ndarray) -> dict:
+    """``spartn info --actions``' summary (``motion_summary``) of (n, 4, 4) transforms, rounded."""
+    return {k: _rounded(v) for k, v in motion_summary(T).items()}
 
 
 def bench_labels(data=None, demos: int = 8, n_aug: int = 8, alpha: float = 0.2, beta: float = 0.003,
@@ -102,22 +100,20 @@ def bench_labels(data=None, demos: int = 8, n_aug: int = 8, alpha: float = 0.2, 
     decoded = {r: decode_action(np.concatenate(labels[r]), meta.action_scale) for r in rules}
     for r in rules:
         T, _ = decoded[r]
-        rot, trans = _motion(T)
-        entry = {"rotation_deg": _rounded(_summary(rot)), "translation_mm": _rounded(_summary(trans)),
-                 "clipped": round(clipped[r] / max(len(T), 1), 3)}
+        entry = {**_rounded_motion(T), "clipped": round(clipped[r] / max(len(T), 1), 3)}
         if EXPERT_RULE in rules:
             T_e, g_e = decoded[EXPERT_RULE]
-            d_rot, d_trans = _motion(invert(T) @ T_e)
+            T_d = invert(T) @ T_e
+            d_rot, d_trans = np.degrees(rotation_angle(T_d[:, :3, :3])), 1000.0 * np.linalg.norm(T_d[:, :3, 3], axis=1)
             entry["vs_expert"] = {
                 "rotation_deg": _rounded({"mean": float(d_rot.mean()), **_summary(d_rot)}),
                 "translation_mm": _rounded({"mean": float(d_trans.mean()), **_summary(d_trans)}),
                 "gripper_disagreement": round(float(np.mean(np.sign(decoded[r][1]) != np.sign(g_e))), 3),
             }
         result[r] = entry
-    rot, trans = _motion(np.concatenate(demo_T)) if demo_T else (np.zeros(0), np.zeros(0))
     return {
         "rules": result,
-        "demo_actions": {"rotation_deg": _rounded(_summary(rot)), "translation_mm": _rounded(_summary(trans))},
+        "demo_actions": _rounded_motion(np.concatenate(demo_T) if demo_T else np.zeros((0, 4, 4))),
         "samples_per_rule": int(sum(len(a) for a in labels[rules[0]])) if rules else 0,
         "demos": len(loaded),
         "n_aug": n_aug,
