@@ -145,9 +145,11 @@ def map_jobs(
             else :func:`default_num_gpus` for ``device``.
         desc: progress-bar label; quiet: no progress bar (also off when stderr is not a TTY).
         fresh_process: give every job its own process, so memory a job leaks dies with it: a pool process per
-            job (``max_tasks_per_child=1``), on Ray a worker per task (``max_calls=1``). Simulator jobs need it:
-            pybullet never frees explicit-vertex meshes on ``resetSimulation`` (~10 MB per benchmark episode), and
-            a paper-lite eval worker reached 12 GB.
+            job (``max_tasks_per_child=1``), on Ray a worker per task (``max_calls=1``). Simulator jobs use it as a
+            bound: pybullet once kept explicit-vertex meshes over ``resetSimulation`` (~10 MB per benchmark episode,
+            a paper-lite eval worker reached 12 GB); that is fixed (``spartn.sim.assets``) and one process now
+            stays flat over 2,002 episodes (docs/reliability.md), but a future simulator or policy leak dies with
+            its job.
         resources: what each Ray task asks for (:class:`Resources`; default 1 CPU, the default GPU share).
         device: the device the jobs run on, for the default GPU share (None: whether this process sees CUDA).
     Returns:

@@ -621,7 +621,7 @@ def run_experiment(
         per = f"{ev['episodes']} episodes per set" if "episodes" in ev else f"{ev['trials']} trials per object"
         _log(quiet, f"eval: {len(jobs)} policy × set evaluations, {per}")
         results = map_jobs(_eval_job, jobs, workers=workers, ray_address=ray_address, desc="eval", quiet=quiet,
-                           fresh_process=True,  # pybullet leaks ~10 MB per episode
+                           fresh_process=True,  # bounds a simulator leak (docs/reliability.md: none left now)
                            resources=resources["eval"], device="cpu")
         # The report reads these files: one a task wrote where this process cannot see it is an error, not a gap.
         if missing := [u for u in planned if not (u / "results.json").exists()]:
