@@ -36,12 +36,14 @@ def _parse_value(text: str):
 #: training recipe (``ema``: 0 = off, ``lr_schedule``: constant; ``grad_clip``: 1.0 and ``keep``: last-stable,
 #: TrainConfig's), the corrective label rule (``label``: the paper's Eq. 6, ``label_k``: 3), DAgger's schedule
 #: (``label_steps``: every step, ``rounds``: 1, ``episodes_per_round``: 10, ``warm_start``: false, from scratch),
-#: DART's window (``dart_steps``: 5–13), the evaluation budget (``episodes`` per set: else ``trials`` per object)
+#: DART's window (``dart_steps``: 5–13) and seed (``dart_seed``: ``collect.seed + 1``, other scenes than the expert
+#: demos'; ``collect.seed`` gives DART the expert demos' objects and start scenes), the evaluation budget
+#: (``episodes`` per set: else ``trials`` per object)
 #: and the per-stage Ray requests of ``[resources]``. The runner passes each on only when it is set, so runs made
 #: before the key existed keep their cache keys; ``grad_clip`` and ``keep`` always, since a run before them trained
 #: unclipped and kept its last weights.
 OPTIONAL_KEYS = {
-    "collect": ("close", "dart_steps", "scan"),
+    "collect": ("close", "dart_steps", "dart_seed", "scan"),
     "dagger": ("label_steps", "rounds", "episodes_per_round", "warm_start"),
     "eval": ("episodes",),
     "nerf": ("device", "scan"),

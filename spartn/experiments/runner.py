@@ -389,7 +389,9 @@ def run_experiment(
             collect(
                 col["objects"],
                 episodes=int(col["dart_episodes"]),
-                seed=int(col["seed"]) + 1,
+                # seed + 1 by default: other objects and start scenes than the expert demos. dart_seed = seed gives
+                # DART the expert demos' own scenes, so at a few demos DART - BC is the noise's, not the draw's.
+                seed=int(col.get("dart_seed", int(col["seed"]) + 1)),
                 out=dart_path,
                 dart=True,
                 workers=workers,

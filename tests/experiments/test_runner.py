@@ -324,6 +324,32 @@ def test_the_scan_reaches_the_expert_demos_only_and_the_fields_and_reruns_from_c
     assert {c[0] for c in calls} >= {"collect", "nerf", "train", "eval"}
 
 
+def test_dart_seed_gives_dart_the_expert_demos_scenes_and_only_then_recollects(tmp_path, monkeypatch):
+    """DART collects with ``collect.seed + 1`` (other objects and start scenes) unless ``collect.dart_seed`` says
+    otherwise; ``dart_seed = seed`` collects DART on the expert demos' own scenes, and setting it reruns from
+    collect, while a run that never sets it keeps its collect key."""
+    import spartn.sim.collect
+
+    calls: list = []
+    _fake_stages(monkeypatch, calls)
+    seeds, fake_collect = [], spartn.sim.collect.collect
+
+    def collect(objects, episodes, seed, out, **kw):
+        seeds.append((os.path.basename(out), seed))
+        return fake_collect(objects, episodes, seed, out, **kw)
+
+    monkeypatch.setattr(spartn.sim.collect, "collect", collect)
+    base = ["collect.dart_episodes=1", "collect.seed=4", "methods.run=['bc','dart']", "experiment.workers=1"]
+    run_experiment("quick", tmp_path / "run", overrides=base, quiet=True)
+    assert seeds == [("demos.hdf5", 4), ("dart.hdf5", 5)]
+    seeds.clear()
+    run_experiment("quick", tmp_path / "run", overrides=base, quiet=True)
+    assert seeds == []  # unset: the same key, nothing recollected
+    run_experiment("quick", tmp_path / "run", overrides=base + ["collect.dart_seed=4"], quiet=True)
+    assert seeds == [("demos.hdf5", 4), ("dart.hdf5", 4)]
+    assert ("train", "dart") in calls
+
+
 def test_the_close_mode_reaches_collect_and_eval_and_keys_only_runs_that_set_it(tmp_path, monkeypatch):
     """``collect.close=env`` (the quick profile's own) collects both demo files and evaluates every policy under
     the env close, and changing it on a finished run reruns every stage (the keys of runs that never set it are
