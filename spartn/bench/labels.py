@@ -24,8 +24,8 @@ import numpy as np
 from spartn.augment.labels import LABEL_RULES
 from spartn.augment.pipeline import EXPERT_RULE, AugmentParams, augment_demo
 from spartn.data import load_demos
-from spartn.data.stats import _summary, motion_summary
-from spartn.geometry import decode_action, invert, rotation_angle
+from spartn.data.stats import _summary, motion_summary, step_motion
+from spartn.geometry import decode_action, invert
 
 
 class _NoRender:
@@ -103,8 +103,7 @@ def bench_labels(data=None, demos: int = 8, n_aug: int = 8, alpha: float = 0.2, 
         entry = {**_rounded_motion(T), "clipped": round(clipped[r] / max(len(T), 1), 3)}
         if EXPERT_RULE in rules:
             T_e, g_e = decoded[EXPERT_RULE]
-            T_d = invert(T) @ T_e
-            d_rot, d_trans = np.degrees(rotation_angle(T_d[:, :3, :3])), 1000.0 * np.linalg.norm(T_d[:, :3, 3], axis=1)
+            d_rot, d_trans = step_motion(invert(T) @ T_e)
             entry["vs_expert"] = {
                 "rotation_deg": _rounded({"mean": float(d_rot.mean()), **_summary(d_rot)}),
                 "translation_mm": _rounded({"mean": float(d_trans.mean()), **_summary(d_trans)}),

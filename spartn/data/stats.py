@@ -20,6 +20,12 @@ def _summary(values: np.ndarray) -> dict:
     return {"median": float(np.median(values)), "p90": float(np.percentile(values, 90)), "max": float(values.max())}
 
 
+def step_motion(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(n, 4, 4) relative transforms → (geodesic rotation angle ``|log R|`` in degrees, ``|t|`` in mm), each (n,)."""
+    T = np.asarray(T, dtype=np.float64).reshape(-1, 4, 4)
+    return np.degrees(rotation_angle(T[:, :3, :3])), 1000.0 * np.linalg.norm(T[:, :3, 3], axis=1)
+
+
 def motion_summary(T: np.ndarray) -> dict:
     """(n, 4, 4) relative transforms → distributions of their rotation angle (degrees) and translation (mm).
 
@@ -29,10 +35,8 @@ def motion_summary(T: np.ndarray) -> dict:
     T = np.asarray(T, dtype=np.float64).reshape(-1, 4, 4)
     if len(T) == 0:
         return {"rotation_deg": _summary(np.zeros(0)), "translation_mm": _summary(np.zeros(0))}
-    return {
-        "rotation_deg": _summary(np.degrees(rotation_angle(T[:, :3, :3]))),
-        "translation_mm": _summary(1000.0 * np.linalg.norm(T[:, :3, 3], axis=1)),
-    }
+    rot, trans = step_motion(T)
+    return {"rotation_deg": _summary(rot), "translation_mm": _summary(trans)}
 
 
 def action_stats(path) -> dict:
