@@ -66,6 +66,8 @@ class ObjectHull:
 
 def _key(obj: ObjectSpec) -> str:
     text = f"{obj.path}|{obj.scale:.6f}|{GRASP_CACHE_VERSION}"
+    if obj.stretch != (1.0, 1.0, 1.0):  # unstretched objects keep the keys their caches were written under
+        text += "|" + ",".join(f"{x:.6f}" for x in obj.stretch)
     return f"{obj.name}_{hashlib.sha1(text.encode()).hexdigest()[:10]}"
 
 
@@ -74,7 +76,7 @@ def object_hull(obj: ObjectSpec) -> ObjectHull:
     import trimesh
     from scipy.spatial.transform import Rotation
 
-    v = _mesh_vertices(obj.path) * obj.scale
+    v = _mesh_vertices(obj.path, obj.stretch) * obj.scale
     hull = trimesh.convex.convex_hull(v)
     center = np.asarray(hull.center_mass, dtype=np.float64)
     hull.apply_translation(-center)

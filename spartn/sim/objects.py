@@ -58,21 +58,30 @@ class ObjectSpec:
     """One graspable object.
 
     ``path`` is a URDF or OBJ file; ``scale`` the global scaling applied when loading it (URDF ``globalScaling``,
-    OBJ ``meshScale``); ``name`` is what the dataset stores as the demo's ``object`` attribute.
+    OBJ ``meshScale``); ``stretch`` a further per-axis factor in the mesh's own frame (with its ``meshScale``, before
+    the URDF frame's rpy; the ``-long`` sets, :func:`elongated`); ``name`` is what the dataset stores as the demo's
+    ``object`` attribute.
     """
 
     name: str
     path: str
     scale: float = 1.0
+    stretch: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        d = asdict(self)
+        if self.stretch == (1.0, 1.0, 1.0):  # unstretched objects record what they always have
+            del d["stretch"]
+        else:
+            d["stretch"] = list(self.stretch)
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> ObjectSpec:
         """The spec a dataset or job recorded. A bundled object's path names the ``pybullet_data`` of the install
         that recorded it; where that file is gone (another venv, a moved checkout), it is found in this one's."""
-        return cls(name=str(d["name"]), path=rerooted(str(d["path"])), scale=float(d["scale"]))
+        stretch = tuple(float(x) for x in d.get("stretch", (1.0, 1.0, 1.0)))
+        return cls(name=str(d["name"]), path=rerooted(str(d["path"])), scale=float(d["scale"]), stretch=stretch)
 
     @property
     def is_urdf(self) -> bool:
@@ -139,20 +148,29 @@ def object_geometry(path: str) -> ObjectGeometry:
 
 
 @lru_cache(maxsize=2048)
-def _mesh_vertices(path: str) -> np.ndarray:
-    """Vertices (V, 3) of the object's mesh at scale 1 in its URDF link frame (mesh scale, rpy, xyz applied)."""
+def _mesh_frame_vertices(path: str, stretch: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> np.ndarray:
+    """Vertices (V, 3) of the object's mesh at scale 1 in the mesh's own frame (its mesh scale × ``stretch``)."""
     import trimesh
-    from scipy.spatial.transform import Rotation
 
     geo = object_geometry(path)
     try:
         mesh = trimesh.load(geo.mesh_file, force="mesh", process=False)
     except (OSError, ValueError) as err:
         raise ObjectSetError(f"{geo.mesh_file}: cannot load mesh ({err})") from None
-    v = np.asarray(mesh.vertices, dtype=np.float64) * np.asarray(geo.mesh_scale)
+    v = np.asarray(mesh.vertices, dtype=np.float64) * np.asarray(geo.mesh_scale) * np.asarray(stretch)
     if len(v) < 4 or not np.all(np.isfinite(v)):
         raise ObjectSetError(f"{geo.mesh_file}: empty or non-finite mesh")
-    return Rotation.from_euler("xyz", geo.rpy).apply(v) + np.asarray(geo.xyz)
+    return v
+
+
+@lru_cache(maxsize=2048)
+def _mesh_vertices(path: str, stretch: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> np.ndarray:
+    """Vertices (V, 3) of the object's mesh at scale 1 in its URDF link frame (mesh scale × ``stretch``, rpy, xyz
+    applied)."""
+    from scipy.spatial.transform import Rotation
+
+    geo = object_geometry(path)
+    return Rotation.from_euler("xyz", geo.rpy).apply(_mesh_frame_vertices(path, stretch)) + np.asarray(geo.xyz)
 
 
 #: random_urdfs left out of the sets: 168.obj has only NaN vertices; 295, 297, 602 and 824 are flat sheets
@@ -252,8 +270,32 @@ def fitted(name: str, path: str, extent: float = FIT_EXTENT) -> ObjectSpec:
     return ObjectSpec(name=name, path=path, scale=round(extent / size, 6))
 
 
+#: The longest side of every object of a ``-long`` set (:func:`elongated`): the train rule's longest, well beyond
+#: the 8 cm opening, so the fingers must close across the object's narrower sides.
+LONG_SIDE = RANDOM_MAX_LONG
+
+
+def elongated(obj: ObjectSpec, long_side: float = LONG_SIDE) -> ObjectSpec:
+    """``obj`` stretched along its longest mesh axis until that side is ``long_side`` metres (never shrunk); its
+    other sides stay as they were, so what fitted the hand across them still does. Named ``<name>-long``.
+
+    Why (issue 16): our sets' objects are ≤ 6.5 cm (OOD) or ~8 cm (train) long, so the Panda's 8 cm opening closes
+    round them at almost any yaw and a hand that never rotates still lifts 95–98 % of them
+    (``scripts/rotation_probe.py``, docs/results.md). GA-DDPG's YCB objects (boxes, bottles, a bowl) are wider than
+    the opening along one side; so is every object of a ``-long`` set, whose grasp must be turned to its yaw."""
+    if obj.path.startswith(ROBOSUITE_PREFIX):
+        raise ObjectSetError(f"{obj.name}: a robosuite task's object cannot be elongated")
+    ext = np.ptp(_mesh_frame_vertices(obj.path, obj.stretch), axis=0) * obj.scale
+    k = int(np.argmax(ext))
+    stretch = list(obj.stretch)
+    stretch[k] = round(stretch[k] * max(1.0, long_side / float(ext[k])), 6)
+    return ObjectSpec(name=f"{obj.name}-long", path=obj.path, scale=obj.scale, stretch=tuple(stretch))
+
+
 def _expand(token: str) -> list[ObjectSpec]:
     token = token.strip()
+    if token.endswith("-long") and not token.lower().endswith((".urdf", ".obj")):
+        return [elongated(o) for o in _expand(token[: -len("-long")])]
     if token == "train":
         return random_set(0, 900)
     if token == "heldout-id":

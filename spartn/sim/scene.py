@@ -259,7 +259,7 @@ class GraspScene:
         """The object as one convex-hull body centred on its hull centroid (the expert plans on the same hull)."""
         geo = object_geometry(obj.path)
         centroid = self._object_centroid(obj)
-        scale = (np.asarray(geo.mesh_scale) * obj.scale).tolist()
+        scale = (np.asarray(geo.mesh_scale) * np.asarray(obj.stretch) * obj.scale).tolist()
         frame_quat = pb.getQuaternionFromEuler(geo.rpy)
         frame_pos = (np.asarray(geo.xyz) * obj.scale - centroid).tolist()
         kw = dict(fileName=geo.mesh_file, meshScale=scale, physicsClientId=c)

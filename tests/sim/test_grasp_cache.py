@@ -30,7 +30,7 @@ def test_an_edited_mesh_is_replanned(tmp_path, monkeypatch):
     _box_obj(mesh, [0.01, 0.03, 0.02])  # same path, another shape: the 4 cm box is now 2 × 6 × 4 cm
     from spartn.sim import grasps, objects
 
-    for fn in (objects.object_geometry, objects._mesh_vertices, grasps.object_hull):
+    for fn in (objects.object_geometry, objects._mesh_vertices, objects._mesh_frame_vertices, grasps.object_hull):
         fn.cache_clear()  # this process's memo of the old mesh (a new process has none)
     _, new_widths, _ = load_grasps(obj)
     assert len(list((tmp_path / "cache" / "grasps").glob("box_*.npz"))) == 1  # overwritten in place
