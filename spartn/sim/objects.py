@@ -5,6 +5,8 @@
 * ``heldout-ood``  — named everyday objects of ``pybullet_data`` (duck, teddy, mug, …), scaled to fit the 8 cm
   gripper (the paper's YCB column),
 * any user URDF / OBJ path or glob (``"my/objs/*.obj"``), comma-separated lists of all of the above,
+* ``<any of the above>-long`` (``train-long``, ``heldout-ood-long``, ``duck-long``): each object stretched along its
+  longest side to 12 cm, wider than the opening, so the grasp must be turned to the object's yaw (:func:`elongated`),
 * ``robosuite:Lift`` / ``robosuite:PickPlaceCan``: a robosuite task, whose object is its own (issue 25; needs the
   ``[robosuite]`` extra, :mod:`spartn.sim.benchmarks`).
 
