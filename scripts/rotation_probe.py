@@ -14,7 +14,6 @@ does (workers = 1: the wrapper is not sent to worker processes).
 from __future__ import annotations
 
 import argparse
-import inspect
 
 import numpy as np
 
@@ -23,10 +22,11 @@ class RotationFree:
     """Wraps a policy (``act(image, T_world_ee[, step])``); its actions' rotation components are zeroed."""
 
     def __init__(self, policy, keep_rotation: bool = False):
+        from spartn.eval.rollout import _takes_step
+
         self.policy = policy
         self.keep_rotation = keep_rotation
-        params = inspect.signature(policy.act).parameters
-        self._step = "step" in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+        self._step = _takes_step(policy)
         if hasattr(policy, "image_size"):
             self.image_size = policy.image_size
 
@@ -35,13 +35,9 @@ class RotationFree:
             self.policy.bind_scene(scene)
 
     def reset(self, seed: int | None = None) -> None:
-        reset = getattr(self.policy, "reset", None)
-        if reset is None:
-            return
-        try:
-            reset(seed=seed)
-        except TypeError:
-            reset()
+        from spartn.eval.rollout import _reset_policy
+
+        _reset_policy(self.policy, seed)
 
     def act(self, image, T_world_ee, step: int | None = None) -> np.ndarray:
         a = self.policy.act(image, T_world_ee, step=step) if self._step else self.policy.act(image, T_world_ee)
