@@ -14,6 +14,7 @@ does (workers = 1: the wrapper is not sent to worker processes).
 from __future__ import annotations
 
 import argparse
+import sys
 
 import numpy as np
 
@@ -64,9 +65,13 @@ def main() -> None:
     from spartn.sim.objects import resolve_objects
 
     assert np.allclose(pose_from_vector(np.zeros(6))[:3, :3], np.eye(3))  # zero rotation part = identity
-    inner = make_policy(args.policy, threads=1)
+    try:
+        inner = make_policy(args.policy, threads=1)
+        objs = resolve_objects(args.objects)
+    except (OSError, ValueError) as err:  # no such checkpoint, an --objects spec that names nothing
+        print(f"rotation_probe: {err}", file=sys.stderr)
+        raise SystemExit(2) from None
     policy = RotationFree(inner, keep_rotation=args.keep_rotation)
-    objs = resolve_objects(args.objects)
     h, w = getattr(inner, "image_size", (96, 96))
     config = scene_config(objs, int(h), int(w), args.close)
     res = evaluate(policy, objs, args.trials, args.seed, args.out, workers=1, config=config)

@@ -13,47 +13,49 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
 
 
-def needs_rotation(probe: dict) -> dict[tuple[str, int], tuple[int, bool]]:
-    """(object, trial) → (scene seed, whether the non-rotating expert failed there)."""
-    return {(t["object"], int(t["trial"])): (int(t["seed"]), not t["success"]) for t in probe["trials"]}
+def needs_rotation(probe: dict) -> tuple[list[tuple], np.ndarray]:
+    """The probe's scene keys ``(object, trial, scene seed)``, sorted by (object, trial) as ``spartn compare``'s
+    :func:`read_outcomes` gives them, and per scene whether the non-rotating expert failed there (E,) bool."""
+    trials = sorted(probe["trials"], key=lambda t: (str(t["object"]), int(t["trial"])))
+    keys = [(str(t["object"]), int(t["trial"]), t.get("seed")) for t in trials]
+    return keys, np.array([not t["success"] for t in trials])
 
 
-def outcomes(folder: Path, set_name: str, scenes: dict) -> tuple[list[int], np.ndarray, np.ndarray]:
-    """Policy seeds, then (S, E) success flags in the probe's scene order, and the (E,) needs-rotation mask.
-    Raises ValueError where an evaluation's scenes are not the probe's."""
-    keys = sorted(scenes)
-    seeds, rows = [], []
-    for f in sorted(folder.glob(f"seed_*/{set_name}/results.json"), key=lambda p: int(p.parts[-3][5:])):
-        res = json.loads(f.read_text())
-        got = {(t["object"], int(t["trial"])): t for t in res["trials"]}
-        if set(got) != set(keys) or any(int(got[k]["seed"]) != scenes[k][0] for k in keys):
-            raise ValueError(f"{f}: its scenes are not the probe's (other objects, trials or eval seed)")
-        seeds.append(int(f.parts[-3][5:]))
-        rows.append([float(got[k]["success"]) for k in keys])
-    if not rows:
+def outcomes(folder: Path, set_name: str, keys: list[tuple]) -> tuple[list[int], np.ndarray]:
+    """Policy seeds and their (S, E) success flags on the probe's scenes (``keys``), read by ``spartn compare``'s
+    :func:`read_outcomes`. Raises ValueError where an evaluation's scenes are not the probe's."""
+    from spartn.experiments.compare import read_outcomes
+
+    per_seed = read_outcomes(folder, set_name)
+    if not per_seed:
         raise ValueError(f"{folder}: no seed_*/{set_name}/results.json")
-    return seeds, np.asarray(rows), np.array([scenes[k][1] for k in keys])
+    for s, (got, _) in per_seed.items():
+        if got != keys:
+            raise ValueError(f"{folder}/seed_{s}/{set_name}/results.json: its scenes are not the probe's "
+                             "(other objects, trials or eval seed)")
+    seeds = sorted(per_seed)
+    return seeds, np.stack([per_seed[s][1] for s in seeds])
 
 
 def split(run: Path, set_name: str, probe: dict, methods: list[str], baseline: str = "bc") -> dict:
     from spartn.experiments.stats import paired_bootstrap
 
-    scenes = needs_rotation(probe)
-    data = {m: outcomes(run / "eval" / m, set_name, scenes) for m in dict.fromkeys([baseline, *methods])}
-    need = data[baseline][2]
+    keys, need = needs_rotation(probe)
+    data = {m: outcomes(run / "eval" / m, set_name, keys) for m in dict.fromkeys([baseline, *methods])}
     out = {"set": set_name, "scenes": len(need), "need_rotation": int(need.sum()), "methods": {}}
-    for m, (seeds, succ, _) in data.items():
+    for m, (seeds, succ) in data.items():
         row = {"seeds": seeds}
         for part, mask in (("needs_rotation", need), ("rest", ~need)):
             row[part] = {"success": float(succ[:, mask].mean()),
                          "per_seed": [float(x) for x in succ[:, mask].mean(1)]}
             if m != baseline:
-                b_seeds, b_succ, _ = data[baseline]
+                b_seeds, b_succ = data[baseline]
                 common = [s for s in seeds if s in b_seeds]
                 mi, bi = [seeds.index(s) for s in common], [b_seeds.index(s) for s in common]
                 row[part]["vs_" + baseline] = paired_bootstrap(succ[mi][:, mask], b_succ[bi][:, mask])
@@ -70,7 +72,12 @@ def main() -> None:
     ap.add_argument("--baseline", default="bc")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
-    res = split(args.run, args.set_name, json.loads(args.probe.read_text()), args.methods.split(","), args.baseline)
+    try:
+        res = split(args.run, args.set_name, json.loads(args.probe.read_text()), args.methods.split(","),
+                    args.baseline)
+    except (OSError, ValueError, KeyError) as err:  # a missing file or folder, other scenes, not a probe's JSON
+        print(f"rotation_split: {err}", file=sys.stderr)
+        raise SystemExit(2) from None
     print(f"{args.set_name}: {res['need_rotation']} of {res['scenes']} scenes need rotation (the non-rotating "
           "expert fails there)")
     for m, row in res["methods"].items():
