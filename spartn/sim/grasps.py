@@ -66,7 +66,7 @@ class ObjectHull:
 
 def _key(obj: ObjectSpec) -> str:
     text = f"{obj.path}|{obj.scale:.6f}|{GRASP_CACHE_VERSION}"
-    if obj.stretch != (1.0, 1.0, 1.0):  # unstretched objects keep the keys their caches were written under
+    if obj.stretched:  # unstretched objects keep the keys their caches were written under
         text += "|" + ",".join(f"{x:.6f}" for x in obj.stretch)
     return f"{obj.name}_{hashlib.sha1(text.encode()).hexdigest()[:10]}"
 

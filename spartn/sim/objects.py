@@ -51,6 +51,10 @@ OOD_OBJECTS: tuple[tuple[str, str, float], ...] = (
 ROBOSUITE_PREFIX = "robosuite:"
 
 
+#: ``ObjectSpec.stretch`` of an object loaded as its file describes it.
+NO_STRETCH = (1.0, 1.0, 1.0)
+
+
 class ObjectSetError(ValueError):
     """An ``--objects`` spec names nothing that exists."""
 
@@ -68,22 +72,26 @@ class ObjectSpec:
     name: str
     path: str
     scale: float = 1.0
-    stretch: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    stretch: tuple[float, float, float] = NO_STRETCH
 
     def to_dict(self) -> dict:
         d = asdict(self)
-        if self.stretch == (1.0, 1.0, 1.0):  # unstretched objects record what they always have
-            del d["stretch"]
-        else:
+        if self.stretched:
             d["stretch"] = list(self.stretch)
+        else:  # unstretched objects record what they always have
+            del d["stretch"]
         return d
 
     @classmethod
     def from_dict(cls, d: dict) -> ObjectSpec:
         """The spec a dataset or job recorded. A bundled object's path names the ``pybullet_data`` of the install
         that recorded it; where that file is gone (another venv, a moved checkout), it is found in this one's."""
-        stretch = tuple(float(x) for x in d.get("stretch", (1.0, 1.0, 1.0)))
+        stretch = tuple(float(x) for x in d.get("stretch", NO_STRETCH))
         return cls(name=str(d["name"]), path=rerooted(str(d["path"])), scale=float(d["scale"]), stretch=stretch)
+
+    @property
+    def stretched(self) -> bool:
+        return tuple(self.stretch) != NO_STRETCH
 
     @property
     def is_urdf(self) -> bool:
@@ -150,7 +158,7 @@ def object_geometry(path: str) -> ObjectGeometry:
 
 
 @lru_cache(maxsize=2048)
-def _mesh_frame_vertices(path: str, stretch: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> np.ndarray:
+def _mesh_frame_vertices(path: str, stretch: tuple[float, float, float] = NO_STRETCH) -> np.ndarray:
     """Vertices (V, 3) of the object's mesh at scale 1 in the mesh's own frame (its mesh scale × ``stretch``)."""
     import trimesh
 
@@ -166,7 +174,7 @@ def _mesh_frame_vertices(path: str, stretch: tuple[float, float, float] = (1.0, 
 
 
 @lru_cache(maxsize=2048)
-def _mesh_vertices(path: str, stretch: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> np.ndarray:
+def _mesh_vertices(path: str, stretch: tuple[float, float, float] = NO_STRETCH) -> np.ndarray:
     """Vertices (V, 3) of the object's mesh at scale 1 in its URDF link frame (mesh scale × ``stretch``, rpy, xyz
     applied)."""
     from scipy.spatial.transform import Rotation
@@ -321,8 +329,8 @@ def _expand(token: str) -> list[ObjectSpec]:
     paths = [p for p in paths if os.path.isfile(p) and p.lower().endswith((".urdf", ".obj"))]
     if not paths:
         raise ObjectSetError(
-            f"--objects {token!r}: not a set (train, heldout-id, heldout-ood), a known object name, "
-            "nor an existing .urdf/.obj file or glob"
+            f"--objects {token!r}: not a set (train, heldout-id, heldout-ood, each also as NAME-long), a known "
+            "object name, nor an existing .urdf/.obj file or glob"
         )
     return [fitted(Path(p).stem, os.path.abspath(p)) for p in paths]
 
