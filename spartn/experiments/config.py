@@ -38,7 +38,9 @@ def _parse_value(text: str):
 #: (``label_steps``: every step, ``rounds``: 1, ``episodes_per_round``: 10, ``warm_start``: false, from scratch),
 #: DART's window (``dart_steps``: 5–13) and seed (``dart_seed``: ``collect.seed + 1``, other scenes than the expert
 #: demos'; ``collect.seed`` gives DART the expert demos' objects and start scenes), the evaluation budget
-#: (``episodes`` per set: else ``trials`` per object)
+#: (``episodes`` per set: else ``trials`` per object), the report's held-out DART demos for the offline action error
+#: (``report.heldout_dart_episodes``: 0, the error is measured on ``dart.hdf5``; ``heldout_dart_seed``: one past the
+#: collect seeds)
 #: and the per-stage Ray requests of ``[resources]``. The runner passes each on only when it is set, so runs made
 #: before the key existed keep their cache keys; ``grad_clip`` and ``keep`` always, since a run before them trained
 #: unclipped and kept its last weights.
@@ -50,6 +52,7 @@ OPTIONAL_KEYS = {
     "augment": ("label", "label_k"),
     "train": ("device", "ema", "lr_schedule", "grad_clip", "keep", "weights"),
     "resources": ("collect", "nerf", "augment", "train", "dagger", "eval", "report"),
+    "report": ("heldout_dart_episodes", "heldout_dart_seed"),
 }
 
 

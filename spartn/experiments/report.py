@@ -182,8 +182,11 @@ def diagnostics_markdown(capped: dict, errors: dict, methods, sets, data_name: s
         "",
         "Capped: the share of failed episodes that used every step without a grasp (the rest closed in the wrong "
         f"place). Action error: mean over seeds of `spartn policy-error` on `{data_name}` "
-        + ("(DART's demos: states off the expert's path, expert labels; `dart` trains on them)."
-           if data_name == "dart.hdf5" else "(the training demos, as no DART demos were collected: a training error)."),
+        + {"heldout-dart.hdf5": "(DART demos on scenes no policy trained on: states off the expert's path, expert "
+                                "labels; `report.heldout_dart_episodes`).",
+           "dart.hdf5": "(DART's demos: states off the expert's path, expert labels; `dart` trains on them, so its "
+                        "row is a training error; `report.heldout_dart_episodes` collects held-out ones)."}.get(
+            data_name, "(the training demos, as no DART demos were collected: a training error)."),
         "",
         "| Method | " + " | ".join(f"capped, {s}" for s in sets)
         + " | translation error (mm) | rotation error (°) | gripper disagreement |",
@@ -337,12 +340,14 @@ def plot_fidelity(audit: dict, path: Path) -> None:
 
 
 def write_report(out: Path, config: dict, methods, seeds, timings: dict, policy_dir, workers: int = 1,
-                 ray_address: str | None = None, resources=None) -> dict:
+                 ray_address: str | None = None, resources=None, error_data: Path | None = None) -> dict:
     """Write results.json, results.md and the plots under ``out/report``; returns results.json's content.
 
     ``policy_dir(method, seed)`` is the runner's folder for a policy (its ``done.json`` names the checkpoint).
     ``workers``, ``ray_address``, ``resources``: where the offline action errors not yet cached are computed
-    (:func:`action_error_table`); the tables themselves are made here.
+    (:func:`action_error_table`); the tables themselves are made here. ``error_data``: the demos that action error
+    is measured on (the runner's held-out DART demos, ``report.heldout_dart_episodes``); None: ``collect/dart.hdf5``
+    (``dart``'s own training demos), else ``collect/demos.hdf5``.
     """
     out = Path(out)
     sets = list(config["eval"]["sets"])
@@ -359,7 +364,9 @@ def write_report(out: Path, config: dict, methods, seeds, timings: dict, policy_
     report.mkdir(parents=True, exist_ok=True)
     capped = capped_failures(out, methods, seeds, sets)
     # Offline action error on DART's demos: states off the expert's path, labelled by the expert.
-    data = next((p for p in (out / "collect" / "dart.hdf5", out / "collect" / "demos.hdf5") if p.exists()), None)
+    candidates = ([Path(error_data)] if error_data is not None else []) + [out / "collect" / "dart.hdf5",
+                                                                           out / "collect" / "demos.hdf5"]
+    data = next((p for p in candidates if p.exists()), None)
     errors = action_error_table(out, methods, seeds, data, policy_dir, workers, ray_address, resources) \
         if data is not None else {}
     results = {"profile": config["experiment"].get("profile"), "methods": table, "gate": gate, "timings": timings,

@@ -347,6 +347,19 @@ def run_experiment(
         write_text(timings_path, json.dumps({**old_timings, **timings}, indent=2))
         return info
 
+    # ---- held-out DART demos (a stage after collect): the report's offline action error on unseen states --------
+    # dart.hdf5 trains `dart`, so its action error there is a training error. report.heldout_dart_episodes > 0
+    # collects that many more DART demos on other scenes (seed report.heldout_dart_seed, by default one past the
+    # expert's and DART's collect seeds) for the Diagnostics table; its own stage and key, so no collect reruns.
+    rep = config.get("report", {})
+    heldout_n = int(rep.get("heldout_dart_episodes", 0))
+    heldout_path = out / "heldout" / "heldout-dart.hdf5" if heldout_n > 0 else None
+    dart_seed = int(col.get("dart_seed", int(col["seed"]) + 1))
+    heldout_seed = int(rep.get("heldout_dart_seed", max(int(col["seed"]), dart_seed) + 1))
+    if heldout_n > 0 and heldout_seed in (int(col["seed"]), dart_seed):  # before any stage runs
+        raise ValueError(f"report.heldout_dart_seed = {heldout_seed} is a training collect's seed: its scenes are not "
+                         "held out")
+
     # ---- collect -------------------------------------------------------------------------------------------
     demos_path, dart_path = out / "collect" / "demos.hdf5", out / "collect" / "dart.hdf5"
     # DART's demos train the `dart` method and are the report's held-out frames for the offline action error
@@ -411,6 +424,26 @@ def run_experiment(
         )
 
     timed("collect", collect_stage)
+
+    def heldout_stage():
+        from spartn.sim.collect import collect
+
+        seed = heldout_seed
+        key = {"objects": col["objects"], "episodes": heldout_n, "seed": seed, "sim_code": sim_code,
+               **{k: col[k] for k in ("image_size", "expert", "close", "dart_steps") if k in col}}
+        if (info := cache.done("collect", heldout_path.parent, key)) is not None:  # --force collect redoes it
+            return {**info, "cached": True}
+        _log(quiet, f"heldout-dart: {heldout_n} DART demos on unseen scenes (seed {seed}) for the action error")
+        collect(
+            col["objects"], episodes=heldout_n, seed=seed, out=heldout_path, dart=True, workers=workers,
+            ray_address=ray_address, resources=resources["collect"], image_size=int(col["image_size"]), quiet=quiet,
+            expert=str(col.get("expert", "deadline")), close=str(col.get("close", "policy")),
+            **({"dart_steps": tuple(col["dart_steps"])} if "dart_steps" in col else {}),
+        )
+        return cache.mark(heldout_path.parent, key, {"demos": heldout_n, "seed": seed})
+
+    if heldout_path is not None:
+        timed("heldout-dart", heldout_stage)
     # Every later stage is keyed by the demos' bytes, not only by the settings that made them.
     col_key = {**col, "data_sha256": {p.name: file_digest(p) for p in (demos_path, dart_path) if p.exists()}}
 
@@ -638,7 +671,7 @@ def run_experiment(
 
     t0 = time.perf_counter()
     results = write_report(out, config, methods, seeds, timings, policy_dir=policy_dir, workers=workers,
-                           ray_address=ray_address, resources=resources["report"])
+                           ray_address=ray_address, resources=resources["report"], error_data=heldout_path)
     timings["report"] = {"seconds": round(time.perf_counter() - t0, 1)}
     write_text(timings_path, json.dumps(timings, indent=2))
     return results

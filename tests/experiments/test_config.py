@@ -51,6 +51,8 @@ def test_paper_lite_follows_the_protocol():
     # GA-DDPG's protocol (docs/sim.md): the environment closes by its depth heuristic, DAgger relabels steps 6-11
     for profile in (config, imgaug, load_profile("paper")):
         assert profile["collect"]["close"] == "depth" and profile["dagger"]["label_steps"] == [6, 12]
+        # the Diagnostics' action error on DART demos that neither `dart` nor any other policy trained on
+        assert profile["report"]["heldout_dart_episodes"] > 0
     assert load_profile("quick")["collect"]["close"] == "env"
 
 

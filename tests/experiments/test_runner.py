@@ -58,6 +58,14 @@ def test_quick_pipeline_end_to_end_and_resume(tmp_path):
     assert marker.stat().st_mtime_ns == before
     assert json.loads((out / "timings.json").read_text())["train"] == timings["train"]
 
+    # Held-out DART demos for the action error: collected on other scenes, nothing retrained, the report re-measured.
+    held = run_experiment("quick", out, overrides=TINY + ["report.heldout_dart_episodes=1"], quiet=True)
+    assert marker.stat().st_mtime_ns == before
+    assert held["diagnostics"]["action_error_data"] == "heldout-dart.hdf5"
+    assert set(held["diagnostics"]["action_error"]) == {"bc", "spartn", "ha"}
+    assert held["diagnostics"]["action_error"] != diag["action_error"]  # other states than dart.hdf5's
+    assert "scenes no policy trained on" in (out / "results.md").read_text()
+
     # A run killed mid-stage keeps every unit that finished: policies are marked done one by one.
     import pytest
 
@@ -348,6 +356,47 @@ def test_dart_seed_gives_dart_the_expert_demos_scenes_and_only_then_recollects(t
     run_experiment("quick", tmp_path / "run", overrides=base + ["collect.dart_seed=4"], quiet=True)
     assert seeds == [("demos.hdf5", 4), ("dart.hdf5", 4)]
     assert ("train", "dart") in calls
+
+
+def test_heldout_dart_demos_come_from_unseen_scenes_reach_the_report_and_rerun_nothing_else(tmp_path, monkeypatch):
+    """``report.heldout_dart_episodes`` collects DART demos one seed past the expert's and DART's collects, in a
+    stage of its own: setting it reruns neither the collect nor any policy, and the report measures on that file. A
+    seed that a training collect used is refused."""
+    import spartn.experiments.report
+    import spartn.sim.collect
+
+    calls: list = []
+    _fake_stages(monkeypatch, calls)
+    seeds, fake_collect = [], spartn.sim.collect.collect
+    fake_report, reported = spartn.experiments.report.write_report, []
+
+    def collect(objects, episodes, seed, out, **kw):
+        seeds.append((os.path.basename(out), seed, episodes, kw.get("dart")))
+        return fake_collect(objects, episodes, seed, out, **kw)
+
+    def write_report(*args, error_data=None, **kw):
+        reported.append(error_data)
+        return fake_report(*args, **kw)
+
+    monkeypatch.setattr(spartn.sim.collect, "collect", collect)
+    monkeypatch.setattr(spartn.experiments.report, "write_report", write_report)
+    base = ["collect.dart_episodes=1", "collect.seed=4", "methods.run=['bc','dart']", "experiment.workers=1"]
+    run_experiment("quick", tmp_path / "run", overrides=base, quiet=True)
+    assert [s[:2] for s in seeds] == [("demos.hdf5", 4), ("dart.hdf5", 5)] and reported == [None]
+    seeds.clear(), calls.clear()
+    run_experiment("quick", tmp_path / "run", overrides=base + ["report.heldout_dart_episodes=3"], quiet=True)
+    assert seeds == [("heldout-dart.hdf5", 6, 3, True)]
+    assert reported[-1] == tmp_path / "run" / "heldout" / "heldout-dart.hdf5"
+    assert not [c for c in calls if c[0] in ("train", "eval")]
+    seeds.clear()
+    run_experiment("quick", tmp_path / "run", overrides=base + ["report.heldout_dart_episodes=3"], quiet=True)
+    assert seeds == []  # cached
+    later = ["collect.dart_seed=9", "report.heldout_dart_episodes=3"]
+    run_experiment("quick", tmp_path / "run", overrides=base + later, quiet=True)
+    assert ("heldout-dart.hdf5", 10, 3, True) in seeds  # one past the larger training seed
+    with pytest.raises(ValueError, match="heldout_dart_seed = 4 is a training collect's seed"):
+        run_experiment("quick", tmp_path / "run", overrides=base + ["report.heldout_dart_episodes=3",
+                                                                    "report.heldout_dart_seed=4"], quiet=True)
 
 
 def test_the_close_mode_reaches_collect_and_eval_and_keys_only_runs_that_set_it(tmp_path, monkeypatch):
