@@ -375,6 +375,17 @@ def run_experiment(
 
     sim_code = code_fingerprint(robosuite_task(resolve_objects(col["objects"])) is not None)
 
+    def collect_dart(episodes: int, seed: int, path: Path) -> None:
+        """DART demos as the profile's collect section sets them (its window only if set): DART's and held-out."""
+        from spartn.sim.collect import collect
+
+        collect(
+            col["objects"], episodes=episodes, seed=seed, out=path, dart=True, workers=workers,
+            ray_address=ray_address, resources=resources["collect"], image_size=int(col["image_size"]), quiet=quiet,
+            expert=str(col.get("expert", "deadline")), close=str(col.get("close", "policy")),
+            **({"dart_steps": tuple(col["dart_steps"])} if "dart_steps" in col else {}),  # only if set
+        )
+
     def collect_stage():
         from spartn.sim.collect import collect
 
@@ -399,23 +410,9 @@ def run_experiment(
             **({"scan": int(col["scan"])} if col.get("scan") else {}),  # the demos that get fields; DART never
         )
         if need_dart:
-            collect(
-                col["objects"],
-                episodes=int(col["dart_episodes"]),
-                # seed + 1 by default: other objects and start scenes than the expert demos. dart_seed = seed gives
-                # DART the expert demos' own scenes, so at a few demos DART - BC is the noise's, not the draw's.
-                seed=int(col.get("dart_seed", int(col["seed"]) + 1)),
-                out=dart_path,
-                dart=True,
-                workers=workers,
-                ray_address=ray_address,
-                resources=resources["collect"],
-                image_size=int(col["image_size"]),
-                quiet=quiet,
-                expert=str(col.get("expert", "deadline")),
-                close=str(col.get("close", "policy")),
-                **({"dart_steps": tuple(col["dart_steps"])} if "dart_steps" in col else {}),  # only if set
-            )
+            # seed + 1 by default: other objects and start scenes than the expert demos. dart_seed = seed gives
+            # DART the expert demos' own scenes, so at a few demos DART - BC is the noise's, not the draw's.
+            collect_dart(int(col["dart_episodes"]), dart_seed, dart_path)
         from spartn.data import validate
 
         s = validate(demos_path)
@@ -426,20 +423,13 @@ def run_experiment(
     timed("collect", collect_stage)
 
     def heldout_stage():
-        from spartn.sim.collect import collect
-
         seed = heldout_seed
         key = {"objects": col["objects"], "episodes": heldout_n, "seed": seed, "sim_code": sim_code,
                **{k: col[k] for k in ("image_size", "expert", "close", "dart_steps") if k in col}}
         if (info := cache.done("collect", heldout_path.parent, key)) is not None:  # --force collect redoes it
             return {**info, "cached": True}
         _log(quiet, f"heldout-dart: {heldout_n} DART demos on unseen scenes (seed {seed}) for the action error")
-        collect(
-            col["objects"], episodes=heldout_n, seed=seed, out=heldout_path, dart=True, workers=workers,
-            ray_address=ray_address, resources=resources["collect"], image_size=int(col["image_size"]), quiet=quiet,
-            expert=str(col.get("expert", "deadline")), close=str(col.get("close", "policy")),
-            **({"dart_steps": tuple(col["dart_steps"])} if "dart_steps" in col else {}),
-        )
+        collect_dart(heldout_n, seed, heldout_path)
         return cache.mark(heldout_path.parent, key, {"demos": heldout_n, "seed": seed})
 
     if heldout_path is not None:
