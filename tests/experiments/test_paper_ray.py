@@ -29,12 +29,13 @@ from tests.ray_local import local_ray
 pytestmark = pytest.mark.slow
 
 #: The profile at a toy size: one training object (the 900-object set reads 895 meshes each time it is resolved), one
-#: expert and one DART demo at 32 px, 5 NeRF steps, N_aug 1, 5 BC steps of the conv encoder, one seed, one DAgger
+#: expert, one DART and one held-out DART demo at 32 px, 5 NeRF steps, N_aug 1, 5 BC steps of the conv encoder, one seed, one DAgger
 #: round of one rollout, and one episode per method on one held-out set (each evaluation is a fresh Ray worker).
 TOY = [
     "collect.objects=random_000",
     "collect.episodes=1",
     "collect.dart_episodes=1",
+    "report.heldout_dart_episodes=1",
     "collect.image_size=32",
     "nerf.steps=5",
     "augment.n_aug=1",
@@ -104,12 +105,14 @@ def test_the_paper_profile_runs_end_to_end_on_ray_local_on_the_cpu(tmp_path, mon
         assert 0.0 <= cell["heldout-ood"]["mean"] <= 1.0
     assert all(f"| {m} | RGB |" in stdout for m in methods)
     assert set(results["diagnostics"]["action_error"]) == set(methods)
+    assert results["diagnostics"]["action_error_data"] == "heldout-dart.hdf5"  # the profile's held-out DART demos
     timings = json.loads((out / "timings.json").read_text())
-    assert set(timings) == {"collect", "nerf", "augment", "train", "eval", "report"}
+    assert set(timings) == {"collect", "heldout-dart", "nerf", "augment", "train", "eval", "report"}
 
     # every unit of every Ray stage went through `--ray local`, as a task in a Ray worker
     by_desc = {c["desc"]: c for c in calls}
-    assert sorted(by_desc) == sorted(STAGE_OF) and len(calls) == len(STAGE_OF)
+    # one map per stage, and DART's collect twice: its training demos, then the held-out ones
+    assert sorted(c["desc"] for c in calls) == sorted([*STAGE_OF, "collect (DART)"])
     n_bc = sum(parse_method(m).data != "dagger" for m in methods)
     expected_jobs = {"collect": 1, "collect (DART)": 1, "fitting fields": 1, "augment (homography)": 1,
                      "augment (nerf)": 1, "augment (oracle)": 1,
