@@ -29,8 +29,9 @@ from tests.ray_local import local_ray
 pytestmark = pytest.mark.slow
 
 #: The profile at a toy size: one training object (the 900-object set reads 895 meshes each time it is resolved), one
-#: expert, one DART and one held-out DART demo at 32 px, 5 NeRF steps, N_aug 1, 5 BC steps of the conv encoder, one seed, one DAgger
-#: round of one rollout, and one episode per method on one held-out set (each evaluation is a fresh Ray worker).
+#: expert, one DART and one held-out DART demo at 32 px, 5 NeRF steps, N_aug 1, 5 BC steps of the conv encoder, one
+#: seed, one DAgger round of one rollout, and one episode per method on one held-out set (each evaluation is a fresh
+#: Ray worker).
 TOY = [
     "collect.objects=random_000",
     "collect.episodes=1",
