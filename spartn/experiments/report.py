@@ -364,9 +364,9 @@ def write_report(out: Path, config: dict, methods, seeds, timings: dict, policy_
     report.mkdir(parents=True, exist_ok=True)
     capped = capped_failures(out, methods, seeds, sets)
     # Offline action error on DART's demos: states off the expert's path, labelled by the expert.
-    candidates = ([Path(error_data)] if error_data is not None else []) + [out / "collect" / "dart.hdf5",
-                                                                           out / "collect" / "demos.hdf5"]
-    data = next((p for p in candidates if p.exists()), None)
+    # The runner's held-out file exists once its stage ran: no fallback past it, so a missing one fails, not hides.
+    data = Path(error_data) if error_data is not None else \
+        next((p for p in (out / "collect" / "dart.hdf5", out / "collect" / "demos.hdf5") if p.exists()), None)
     errors = action_error_table(out, methods, seeds, data, policy_dir, workers, ray_address, resources) \
         if data is not None else {}
     results = {"profile": config["experiment"].get("profile"), "methods": table, "gate": gate, "timings": timings,

@@ -423,14 +423,13 @@ def run_experiment(
     timed("collect", collect_stage)
 
     def heldout_stage():
-        seed = heldout_seed
-        key = {"objects": col["objects"], "episodes": heldout_n, "seed": seed, "sim_code": sim_code,
+        key = {"objects": col["objects"], "episodes": heldout_n, "seed": heldout_seed, "sim_code": sim_code,
                **{k: col[k] for k in ("image_size", "expert", "close", "dart_steps") if k in col}}
         if (info := cache.done("collect", heldout_path.parent, key)) is not None:  # --force collect redoes it
             return {**info, "cached": True}
-        _log(quiet, f"heldout-dart: {heldout_n} DART demos on unseen scenes (seed {seed}) for the action error")
-        collect_dart(heldout_n, seed, heldout_path)
-        return cache.mark(heldout_path.parent, key, {"demos": heldout_n, "seed": seed})
+        _log(quiet, f"heldout-dart: {heldout_n} DART demos on unseen scenes (seed {heldout_seed}) for the action error")
+        collect_dart(heldout_n, heldout_seed, heldout_path)
+        return cache.mark(heldout_path.parent, key, {"demos": heldout_n, "seed": heldout_seed})
 
     if heldout_path is not None:
         timed("heldout-dart", heldout_stage)
