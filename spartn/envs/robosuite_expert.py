@@ -4,9 +4,11 @@
 The expert is a function of the simulator state alone (object pose, hand pose, finger width, robosuite's own grasp
 test), with no memory, so DART and DAgger can ask it for a label at any visited state:
 
-* not holding the object: go to a pre-grasp pose 10 cm above it, fingers open, with the top-down grasp whose yaw
-  needs the least rotation from the current hand (the cube's four faces, the can's any yaw); once on that line
-  (above, aligned), descend to the grasp; at the grasp, close. Closed on nothing: open and back up.
+* not holding the object: approach the top-down grasp whose yaw needs the least rotation from the current hand
+  (the cube's four faces, the can's any yaw) down a funnel (:func:`approach_goal`): the goal is the point of the
+  vertical line through the grasp at a height that grows with the hand's misalignment, from the grasp itself
+  (aligned) to the pre-grasp 10 cm above it (≥ ``FUNNEL_XY`` off the line or ``FUNNEL_ROT`` off the grasp's
+  rotation), fingers open; at the grasp, close. Closed on nothing: open and back up.
 * holding it: Lift raises it (success: cube 4 cm above the table); PickPlaceCan raises it clear of the bins,
   carries it above its quadrant of the target bin, lowers it and opens (success: the can in that quadrant and the
   hand away from it).
@@ -14,6 +16,12 @@ test), with no memory, so DART and DAgger can ask it for a label at any visited 
 Each step's label is the SE(3) step towards the current goal, at most ``max_pos`` / ``max_rot`` (inside the action
 bounds of DESIGN §2), rotation about one axis. The start pose of every episode is tilted and off to a side
 (:class:`~spartn.envs.robosuite.RobosuiteConfig`), so the demos turn the hand by tens of degrees on the way.
+
+The label is continuous in the hand pose away from the close and the grasp-yaw switch, because DAgger and DART
+train on it at states the expert itself never visits. Before 2026-12-21 a hand more than 1 cm or 0.1 rad off the
+line was sent back to the pre-grasp from any height: the demos (always on the line) only descend, while 64–76 % of
+the open-gripper labels of robosuite-lite4's DAgger aggregates said "up" (demos 0 %, DART's 14 %), and DAgger's
+policies hovered 4–9 cm above the cube and never closed (docs/runs/robosuite-funnel).
 """
 
 from __future__ import annotations
@@ -33,9 +41,10 @@ from spartn.geometry import (
     make_pose,
 )
 
-#: On the approach line: horizontal offset and rotation from the pre-grasp that still count as "above, aligned".
-ON_LINE_XY = 0.01
-ON_LINE_ROT = 0.10
+#: The approach funnel (:func:`approach_goal`): a hand this far off the grasp's vertical line (m), or turned this far
+#: from the grasp's rotation (rad), aims at the pre-grasp; less aims proportionally lower, down to the grasp.
+FUNNEL_XY = 0.03
+FUNNEL_ROT = 0.30
 #: At the grasp: where closing the fingers is the label.
 AT_GRASP_XY = 0.01
 AT_GRASP_Z = 0.012
@@ -66,6 +75,21 @@ def step_towards(T_ee_target: np.ndarray, max_pos: float = MAX_STEP_POS, max_rot
     rotvec = Rotation.from_matrix(T_ee_target[:3, :3]).as_rotvec()
     n = max(1, int(np.ceil(max(np.linalg.norm(t) / max_pos, np.linalg.norm(rotvec) / max_rot) - 1e-9)))
     return make_pose(Rotation.from_rotvec(rotvec / n).as_matrix(), t / n)
+
+
+def approach_goal(T_world_ee: np.ndarray, T_world_grasp: np.ndarray, standoff: float = STANDOFF,
+                  funnel_xy: float = FUNNEL_XY, funnel_rot: float = FUNNEL_ROT) -> np.ndarray:
+    """The approach's goal ``T_world_goal`` (4, 4) from the hand ``T_world_ee`` towards a top-down grasp: the grasp's
+    rotation, on the vertical line through it, ``h = standoff · min(1, max(xy / funnel_xy, θ / funnel_rot))`` above
+    it (xy: the hand's horizontal distance from the line; θ: its rotation from the grasp's).
+
+    Continuous in the hand pose: a hand slightly off the line keeps descending while it aligns, one far off (or below
+    the funnel, beside the object) rises towards the pre-grasp first."""
+    xy = float(np.linalg.norm(T_world_ee[:2, 3] - T_world_grasp[:2, 3]))
+    rot = float(Rotation.from_matrix(T_world_ee[:3, :3].T @ T_world_grasp[:3, :3]).magnitude())
+    goal = np.array(T_world_grasp, dtype=np.float64, copy=True)
+    goal[2, 3] += standoff * min(1.0, max(xy / funnel_xy, rot / funnel_rot))
+    return goal
 
 
 class RobosuiteExpert:
@@ -113,9 +137,7 @@ class RobosuiteExpert:
             if scene.gripper_width() < CLOSED_EMPTY:  # closed on nothing: open, back up
                 return T_pre, GRIPPER_OPEN
             return T_ee, GRIPPER_CLOSE
-        if xy < ON_LINE_XY and rot < ON_LINE_ROT and -AT_GRASP_Z < off[2] < STANDOFF + 0.02:
-            return T_grasp, GRIPPER_OPEN
-        return T_pre, GRIPPER_OPEN
+        return approach_goal(T_ee, T_grasp), GRIPPER_OPEN
 
     def _carry(self, scene, T_ee: np.ndarray) -> tuple[np.ndarray, float]:
         goal = T_ee.copy()
@@ -194,7 +216,7 @@ def random_action(rng: np.random.Generator) -> np.ndarray:
     return rng.uniform(-1.0, 1.0, 7)
 
 
-__all__ = ["RobosuiteExpert", "dataset_meta", "random_action", "run_expert_episode", "step_towards",
+__all__ = ["RobosuiteExpert", "approach_goal", "dataset_meta", "random_action", "run_expert_episode", "step_towards",
            "success_rate"]
 
 

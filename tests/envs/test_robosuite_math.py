@@ -1,14 +1,14 @@
 """The robosuite adapter's pure parts (run without robosuite): our relative action → OSC_POSE delta, the start
-pose's look-at, the expert's top-down grasp frames."""
+pose's look-at, the expert's top-down grasp frames and its approach funnel."""
 
 from __future__ import annotations
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from spartn.envs.robosuite import OSC_OUTPUT_MAX, look_at, osc_pose_delta, top_down
-from spartn.envs.robosuite_expert import step_towards
-from spartn.geometry import decode_action, encode_action, make_pose, pose_from_vector
+from spartn.envs.robosuite import OSC_OUTPUT_MAX, STANDOFF, look_at, osc_pose_delta, top_down
+from spartn.envs.robosuite_expert import FUNNEL_ROT, FUNNEL_XY, approach_goal, step_towards
+from spartn.geometry import decode_action, encode_action, invert, make_pose, pose_from_vector
 
 
 def osc_goal(T_world_ee, delta, output_max=OSC_OUTPUT_MAX):
@@ -71,3 +71,48 @@ def test_top_down_frames_and_expert_steps():
     np.testing.assert_allclose(step_towards(step, 0.05, 0.4), step, atol=1e-12)  # within bounds: one step
     a = encode_action(step, -1.0)
     assert np.all(np.abs(a) <= 1.0)
+
+
+def _hand(xyz, yaw=0.0) -> np.ndarray:
+    """A top-down hand pose at ``yaw``, at ``xyz``."""
+    return make_pose(top_down(np.array(yaw)), np.asarray(xyz, dtype=float))
+
+
+def test_approach_goal_funnels_from_the_pre_grasp_down_to_the_grasp():
+    grasp = _hand([0.1, -0.05, 0.82], yaw=0.3)
+    above = grasp[:3, 3] + [0, 0, STANDOFF]
+    # Aligned, at any height: the grasp itself.
+    for h in (0.02, 0.07, 0.25):
+        np.testing.assert_allclose(approach_goal(_hand(grasp[:3, 3] + [0, 0, h], 0.3), grasp), grasp, atol=1e-12)
+    # Far off the line (or turned far): the pre-grasp, with the grasp's rotation.
+    for hand in (_hand(above + [FUNNEL_XY, 0, 0], 0.3), _hand(above + [0.2, 0.1, 0.1], -1.0),
+                 _hand(above, 0.3 + FUNNEL_ROT + 0.05)):
+        goal = approach_goal(hand, grasp)
+        np.testing.assert_allclose(goal[:3, :3], grasp[:3, :3], atol=1e-12)
+        np.testing.assert_allclose(goal[:3, 3], above, atol=1e-12)
+    # In between: on the line, a height proportional to the larger of the two misalignments.
+    goal = approach_goal(_hand(grasp[:3, 3] + [0.4 * FUNNEL_XY, 0, 0.05], 0.3), grasp)
+    np.testing.assert_allclose(goal[:3, 3], grasp[:3, 3] + [0, 0, 0.4 * STANDOFF], atol=1e-12)
+    goal = approach_goal(_hand(grasp[:3, 3] + [0.1 * FUNNEL_XY, 0, 0.05], 0.3 + 0.5 * FUNNEL_ROT), grasp)
+    np.testing.assert_allclose(goal[:3, 3], grasp[:3, 3] + [0, 0, 0.5 * STANDOFF], atol=1e-9)
+
+
+def test_approach_labels_keep_descending_slightly_off_the_line_and_are_continuous():
+    """The relabelling expert's label (DAgger, DART) at a hand 1.5 cm off the line, halfway down, still descends
+    (the rule before 2026-12-21 sent it back up to the pre-grasp); below the funnel beside the object it rises; and
+    a 1 mm move of the hand moves the goal by at most STANDOFF / FUNNEL_XY mm."""
+    grasp = _hand([0.0, 0.0, 0.82])
+    hand = _hand(grasp[:3, 3] + [0.015, 0.0, 0.06])
+    step = step_towards(invert(hand) @ approach_goal(hand, grasp))
+    assert (hand[:3, :3] @ step[:3, 3])[2] < -0.005
+    low = _hand(grasp[:3, 3] + [0.04, 0.0, 0.01])
+    step = step_towards(invert(low) @ approach_goal(low, grasp))
+    assert (low[:3, :3] @ step[:3, 3])[2] > 0.005
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        p = grasp[:3, 3] + rng.uniform([-0.05, -0.05, -0.01], [0.05, 0.05, 0.15])
+        d = rng.normal(size=3)
+        yaw = rng.uniform(-0.5, 0.5)
+        a = approach_goal(_hand(p, yaw), grasp)
+        b = approach_goal(_hand(p + 0.001 * d / np.linalg.norm(d), yaw), grasp)
+        assert np.linalg.norm(a[:3, 3] - b[:3, 3]) <= 0.001 * STANDOFF / FUNNEL_XY + 1e-9
