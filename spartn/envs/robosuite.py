@@ -20,6 +20,11 @@ What each part of the interface is here:
   until the hand is within ``settle_pos``/``settle_rot`` of it or ``max_control_steps`` have passed. The
   gripper command g (−1 open, +1 close) is robosuite's own convention.
 * Success: the environment's own ``_check_success()``; the episode ends on success or after ``max_steps``.
+* Who closes the gripper (:attr:`RobosuiteConfig.close`): the policy's g (``"policy"``), or on Lift, as on the
+  bundled benchmark's GA-DDPG protocol, the scene (``"depth"``): the policy only moves, and the scene closes and
+  lifts once, after the first step that leaves the cube between the fingers by GA-DDPG's depth heuristic in this
+  hand's geometry (:data:`IN_GRIPPER_BOX`, :func:`in_gripper`), or after the last step; success is whether that one
+  close lifts the cube.
 
 The start pose of the arm is randomised per seed as the bundled benchmark's (GA-DDPG's ``_sample_ef``): the hand
 on a spherical cap around the object, looking at it, rolled, and the OSC drives it there before step 0. So a
@@ -54,6 +59,18 @@ OSC_OUTPUT_MAX = (0.05, 0.05, 0.05, 0.5, 0.5, 0.5)
 HIDDEN_GROUP = 5
 #: Pre-grasp height above the object (the expert's; the start check asks for a reachable hand there).
 STANDOFF = 0.10
+#: Who closes the gripper (:attr:`RobosuiteConfig.close`). ``"env"`` (the bundled benchmark's close where a close
+#: lifts) has no twin here.
+CLOSE_MODES = ("policy", "depth")
+#: ``close = "depth"``: GA-DDPG's termination heuristic (``core/utils.py``, ``depth_termination_heuristics``), as the
+#: bundled benchmark asks it (:data:`spartn.sim.scene.IN_GRIPPER_BOX`), in the frame of robosuite's grip site: x
+#: between the open finger pads (at ±4.2 cm), y across the pads (±1.2 cm), z from 4 cm behind the grip site (the
+#: point between the fingertips) to 5 mm behind it; metres. More than ``IN_GRIPPER_PIXELS`` per 64 px of image width
+#: of the object's pixels must lie in it.
+IN_GRIPPER_BOX = ((-0.035, 0.035), (-0.012, 0.012), (-0.040, -0.005))
+IN_GRIPPER_PIXELS = 10
+#: ``close = "depth"``: after the close, the hand rises this far (m) with the fingers shut before success is read.
+LIFT_AFTER_CLOSE = 0.10
 
 
 @dataclass
@@ -81,10 +98,18 @@ class RobosuiteConfig:
     start_roll_deg: float = 45.0
     #: Start poses tried until the IK reaches one (drawn one at a time from the episode's generator).
     start_candidates: int = 10
+    #: Who closes the gripper (:data:`CLOSE_MODES`; module docstring). ``"depth"`` only on Lift: PickPlaceCan goes on
+    #: after the grasp, so its close stays the policy's.
+    close: str = "policy"
 
     def __post_init__(self) -> None:
         if self.max_steps is None and self.task in MAX_STEPS:
             self.max_steps = MAX_STEPS[self.task]
+        if self.close not in CLOSE_MODES:
+            raise ValueError(f"close={self.close!r}: robosuite scenes take {' | '.join(CLOSE_MODES)}")
+        if self.close == "depth" and self.task != "Lift":
+            raise ValueError(f"close='depth': only on Lift ({self.task} goes on after the grasp, so the policy "
+                             "closes); use close='policy'")
 
     @classmethod
     def from_dict(cls, d: dict | None) -> RobosuiteConfig:
@@ -94,7 +119,10 @@ class RobosuiteConfig:
         return cfg
 
     def to_dict(self) -> dict:
-        return {**asdict(self), "benchmark": "robosuite"}  # the key spartn.sim.benchmarks dispatches on
+        d = {**asdict(self), "benchmark": "robosuite"}  # the key spartn.sim.benchmarks dispatches on
+        if d["close"] == "policy":  # files and cache keys made before the depth close keep their identity
+            del d["close"]
+        return d
 
 
 # ---------------------------------------------------------------------------------------------- pure functions
@@ -124,6 +152,24 @@ def osc_pose_delta(T_world_ee: np.ndarray, T_world_eedes: np.ndarray, output_max
     dp = dp / max(1.0, float(np.max(np.abs(dp))))
     dr = dr / max(1.0, float(np.max(np.abs(dr))))
     return np.concatenate([dp, dr])
+
+
+def in_gripper(depth: np.ndarray, on_object: np.ndarray, K: np.ndarray, T_ee_cam: np.ndarray,
+               box=IN_GRIPPER_BOX, pixels_per_64: float = IN_GRIPPER_PIXELS) -> bool:
+    """GA-DDPG's depth termination test on one wrist view: whether more than ``pixels_per_64`` per 64 px of image
+    width of the object's pixels (``on_object`` (H, W) bool), back-projected with their ``depth`` (H, W, metres
+    along the optical axis) through K (pixel centres) and ``T_ee_cam``, lie inside ``box`` ((lo, hi) per EE axis, m).
+
+    The bundled benchmark's :meth:`GraspScene.object_in_gripper <spartn.sim.scene.GraspScene.object_in_gripper>`
+    asks the same of its own hand inline."""
+    H, W = on_object.shape
+    v, u = np.nonzero(on_object)
+    uv1 = np.stack([u + 0.5, v + 0.5, np.ones(len(u))], axis=-1)
+    p_cam = uv1 @ np.linalg.inv(np.asarray(K, dtype=np.float64)).T * np.asarray(depth)[v, u, None]
+    p_ee = p_cam @ np.asarray(T_ee_cam)[:3, :3].T + np.asarray(T_ee_cam)[:3, 3]
+    lo, hi = np.asarray(box, dtype=np.float64).T
+    inside = ((p_ee >= lo) & (p_ee <= hi)).all(axis=1)
+    return int(inside.sum()) > pixels_per_64 * W / 64
 
 
 def look_at(p_world: np.ndarray, target_world: np.ndarray, roll: float = 0.0) -> np.ndarray:
@@ -437,18 +483,51 @@ class RobosuiteScene:
 
     def apply(self, T_ee_eedes: np.ndarray, gripper: float, obey_close: bool = False) -> bool:
         """:meth:`step` with an un-normalised, unclipped relative action (DART executes noisy ones this way).
-        ``obey_close`` changes nothing: the gripper here always does what g says."""
+
+        Under ``config.close == "depth"`` g is ignored (the fingers stay open), and after the move the scene closes
+        and lifts once if the cube is between the fingers (:meth:`object_in_gripper`) or this was the last step;
+        the episode ends there. ``obey_close``: the gripper does what g says in every close mode, as under
+        ``"policy"`` (a demonstration runs so: the expert's close and lift are the expert's)."""
         if self._done:
             return True
         self._steps += 1
-        g = 1.0 if gripper > 0 else -1.0
+        depth_close = self.config.close == "depth" and not obey_close
+        g = 1.0 if gripper > 0 and not depth_close else -1.0
         min_steps = self.config.gripper_steps if g != self._gripper else 0
         self._gripper = g
         self._servo(self.ee_pose() @ np.asarray(T_ee_eedes, dtype=np.float64), g, self.config.max_control_steps,
                     min_steps=min_steps)
+        last = self._steps >= self.config.max_steps
+        if depth_close and (last or self.object_in_gripper()):
+            self._close_and_lift()
+            self._success, self._done = bool(self.env._check_success()), True
+            return True
         self._success = bool(self.env._check_success())
-        self._done = self._success or self._steps >= self.config.max_steps
+        self._done = self._success or last
         return self._done
+
+    def object_in_gripper(self) -> bool:
+        """GA-DDPG's depth termination heuristic (:data:`IN_GRIPPER_BOX`, :func:`in_gripper`) on the wrist view
+        now: reads only what the wrist camera sees (depth, and the object's segmentation), as on the bundled
+        benchmark."""
+        import mujoco
+
+        _, depth = self._render_depth()
+        seg = self._render(segmentation=True)
+        geoms = np.flatnonzero(self.env.sim.model.geom_bodyid == self.object_body)
+        on_object = (seg[..., 0] == int(mujoco.mjtObj.mjOBJ_GEOM)) & np.isin(seg[..., 1], geoms)
+        return in_gripper(depth, on_object, self.K, self.T_ee_cam)
+
+    def _close_and_lift(self) -> None:
+        """``close = "depth"``'s one grasp: the fingers shut where the hand is, then the hand rises
+        :data:`LIFT_AFTER_CLOSE` with them shut."""
+        cfg = self.config
+        T = self.ee_pose()
+        self._servo(T, 1.0, cfg.gripper_steps, min_steps=cfg.gripper_steps)
+        self._gripper = 1.0
+        up = T.copy()
+        up[2, 3] += LIFT_AFTER_CLOSE
+        self._servo(up, 1.0, 4 * cfg.max_control_steps)
 
     @property
     def success(self) -> bool:
@@ -592,4 +671,5 @@ class RobosuiteScene:
         self.close()
 
 
-__all__ = ["TASKS", "RobosuiteConfig", "RobosuiteScene", "look_at", "osc_pose_delta", "pose_error", "top_down"]
+__all__ = ["CLOSE_MODES", "IN_GRIPPER_BOX", "TASKS", "RobosuiteConfig", "RobosuiteScene", "in_gripper", "look_at",
+           "osc_pose_delta", "pose_error", "top_down"]

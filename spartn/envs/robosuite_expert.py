@@ -225,10 +225,13 @@ def episode_seed(seed: int, i: int) -> int:
     return int(np.random.SeedSequence([int(seed), int(i)]).generate_state(1)[0])
 
 
-def success_rate(task: str, episodes: int, seed: int = 0, policy: str = "expert", log=None) -> dict:
+def success_rate(task: str, episodes: int, seed: int = 0, policy: str = "expert", log=None,
+                 close: str = "policy") -> dict:
     """Closed-loop success of the scripted expert (or of uniformly random actions, ``policy="random"``) over
-    ``episodes`` episodes, no images rendered. Returns ``{"task", "policy", "episodes", "successes", "rate",
-    "mean_steps", "seconds"}``, and for the expert how much its demos turn the hand (6-DoF motion, issue 25):
+    ``episodes`` episodes, no images rendered. ``close="depth"`` (Lift): the scene closes by its depth heuristic
+    and ignores g, as it does for a policy (the expert's own close is then never executed; only its motion
+    counts). Returns ``{"task", "policy", "close", "episodes", "successes", "rate", "mean_steps", "seconds"}``, and
+    for the expert how much its demos turn the hand (6-DoF motion, issue 25):
     ``rotation_to_grasp_deg_median`` (from the start to the step the fingers first close) and
     ``step_rotation_deg_median`` / ``_p90`` (the labels' rotations before that step)."""
     import time
@@ -240,7 +243,7 @@ def success_rate(task: str, episodes: int, seed: int = 0, policy: str = "expert"
     start = time.time()
     expert, rng = RobosuiteExpert(), np.random.default_rng([seed, 2])
     successes, steps, to_grasp, per_step = 0, [], [], []
-    with RobosuiteScene(RobosuiteConfig(task=task)) as scene:
+    with RobosuiteScene(RobosuiteConfig(task=task, close=close)) as scene:
         for i in range(episodes):
             if policy == "expert":
                 demo = run_expert_episode(scene, expert, episode_seed(seed, i), images=False)
@@ -261,7 +264,7 @@ def success_rate(task: str, episodes: int, seed: int = 0, policy: str = "expert"
             steps.append(n)
             if log is not None:
                 log(f"{task} {policy} episode {i}: success={ok} steps={n}")
-    out = {"task": task, "policy": policy, "episodes": episodes, "successes": successes,
+    out = {"task": task, "policy": policy, "close": close, "episodes": episodes, "successes": successes,
            "rate": successes / max(episodes, 1), "mean_steps": float(np.mean(steps)) if steps else 0.0,
            "seconds": round(time.time() - start, 1)}
     if to_grasp:
@@ -281,6 +284,9 @@ if __name__ == "__main__":  # python -m spartn.envs.robosuite_expert --task Lift
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--policy", default="expert", choices=["expert", "random"])
+    parser.add_argument("--close", default="policy", choices=["policy", "depth"],
+                        help="who closes: the actions' g, or (Lift) the scene's depth heuristic")
     args = parser.parse_args()
-    result = success_rate(args.task, args.episodes, args.seed, args.policy, log=lambda m: print(m, flush=True))
+    result = success_rate(args.task, args.episodes, args.seed, args.policy, log=lambda m: print(m, flush=True),
+                          close=args.close)
     print(json.dumps(result))

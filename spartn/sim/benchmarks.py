@@ -35,18 +35,20 @@ def robosuite_task(objs: list[ObjectSpec]) -> str | None:
 
 
 def scene_config(objs: list[ObjectSpec], height: int = 96, width: int = 96, close: str = "policy"):
-    """The default scene config for ``objs`` at this image size. ``close`` is the PyBullet benchmark's
-    (:attr:`SceneConfig.close`); robosuite's gripper is always the policy's (``close="env"`` is refused)."""
+    """The default scene config for ``objs`` at this image size. ``close``: who closes the gripper
+    (:attr:`SceneConfig.close`; robosuite's :attr:`~spartn.envs.robosuite.RobosuiteConfig.close` takes
+    ``"policy"`` and, on Lift, ``"depth"``: ``"env"`` is refused)."""
     task = robosuite_task(objs)
     if task is None:
         from spartn.sim.scene import SceneConfig
 
         return SceneConfig(height=int(height), width=int(width), close=close)
-    if close != "policy":
-        raise ValueError(f"close={close!r}: robosuite's gripper is the policy's; use close='policy' with {task}")
+    if close == "env":
+        raise ValueError(f"close={close!r}: robosuite has no close where a close lifts; use close='policy' or, on "
+                         f"Lift, close='depth' with {task}")
     from spartn.envs.robosuite import RobosuiteConfig
 
-    return RobosuiteConfig(task=task, height=int(height), width=int(width))
+    return RobosuiteConfig(task=task, height=int(height), width=int(width), close=close)
 
 
 def config_from_dict(d: dict | None):

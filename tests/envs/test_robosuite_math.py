@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from spartn.envs.robosuite import OSC_OUTPUT_MAX, STANDOFF, look_at, osc_pose_delta, top_down
+from spartn.envs.robosuite import OSC_OUTPUT_MAX, STANDOFF, in_gripper, look_at, osc_pose_delta, top_down
 from spartn.envs.robosuite_expert import FUNNEL_ROT, FUNNEL_XY, approach_goal, step_towards
 from spartn.geometry import decode_action, encode_action, invert, make_pose, pose_from_vector
 
@@ -116,3 +116,26 @@ def test_approach_labels_keep_descending_slightly_off_the_line_and_are_continuou
         a = approach_goal(_hand(p, yaw), grasp)
         b = approach_goal(_hand(p + 0.001 * d / np.linalg.norm(d), yaw), grasp)
         assert np.linalg.norm(a[:3, 3] - b[:3, 3]) <= 0.001 * STANDOFF / FUNNEL_XY + 1e-9
+
+
+def test_in_gripper_counts_object_pixels_by_their_depth_in_the_hand_frame():
+    """A fronto-parallel patch of object pixels at a known depth: inside the box only at depths that put its points
+    between the fingers, and only when more than 10 per 64 px of width of them are."""
+    H = W = 64
+    K = np.array([[60.0, 0, 32], [0, 60.0, 32], [0, 0, 1]])
+    T_ee_cam = make_pose(np.eye(3), [0.0, 0.0, -0.10])  # the camera 10 cm behind the grip site, looking along EE +z
+    patch = np.zeros((H, W), bool)
+    patch[30:34, 28:36] = True  # 32 pixels about the optical axis: |x| ≤ 0.5 cm, |y| ≤ 0.3 cm at 8 cm
+    box = ((-0.035, 0.035), (-0.012, 0.012), (-0.040, -0.005))
+    for depth_m, inside in ((0.08, True), (0.07, True), (0.099, False), (0.05, False)):
+        assert in_gripper(np.full((H, W), depth_m), patch, K, T_ee_cam, box, 10) is inside, depth_m
+    few = np.zeros((H, W), bool)
+    few[31:33, 30:35] = True  # 10 pixels: not more than 10 per 64 px
+    assert not in_gripper(np.full((H, W), 0.08), few, K, T_ee_cam, box, 10)
+    wide = np.zeros((H, 2 * W), bool)  # the threshold scales with the width: 32 pixels of a 128-px image suffice
+    wide[30:34, 60:68] = True
+    K2 = K.copy()
+    K2[0, 2] = 64
+    assert in_gripper(np.full((H, 2 * W), 0.08), wide, K2, T_ee_cam, box, 10)
+    wide[30:34, 64:68] = False  # 16 pixels of 128 px: not more than 20
+    assert not in_gripper(np.full((H, 2 * W), 0.08), wide, K2, T_ee_cam, box, 10)

@@ -112,6 +112,34 @@ def test_expert_demos_lift_the_cube_and_round_trip_through_our_dataset_layout(tm
     np.testing.assert_array_equal(back_meta.gripper_mask, meta.gripper_mask)
 
 
+def test_depth_close_grasps_once_where_the_cube_is_between_the_fingers_and_ignores_g():
+    """``close="depth"`` on Lift: a policy that only moves (here the expert's motion, its g ignored) gets one close
+    and lift from the scene once the heuristic sees the cube between the fingers, which ends the episode with
+    robosuite's own success; a hand that stays at the start gets its one close at the last step, and fails."""
+    with RobosuiteScene(RobosuiteConfig(task="Lift", height=64, width=64, close="depth")) as s:
+        expert = RobosuiteExpert()
+        for seed in (0, 1):
+            s.reset(seed)
+            assert not s.object_in_gripper()
+            closes = []
+            while not s.done:
+                a = expert.act(s)
+                closes.append(a[6] > 0)
+                s.step(np.concatenate([a[:6], [1.0]]))  # g says close at every step: ignored until the heuristic
+            assert s.success and s.gripper_width() > 0.03  # closed on the cube, not on nothing
+            assert s.num_steps < 15 and not any(closes[:-1])  # the expert had not asked to close before the end
+            assert s.object_pose()[2, 3] > s.start_object_pose()[2, 3] + 0.04
+        s.config.max_steps = 2
+        s.reset(0)
+        s.step(np.zeros(7))
+        assert not s.done and s.gripper_width() > 0.07  # g = 0 → open; the heuristic does not fire at the start
+        assert s.step(np.zeros(7)) and not s.success and s.gripper_width() < 0.01  # closed once, on nothing
+    with RobosuiteScene(RobosuiteConfig(task="Lift", height=64, width=64)) as s:  # the policy's close: g obeyed
+        s.reset(0)
+        s.step(np.array([0, 0, 0, 0, 0, 0, 1.0]))
+        assert not s.done and s.gripper_width() < 0.03  # closing (10 control steps; the depth close waits longer)
+
+
 def test_pick_place_can_expert_from_a_tilted_start_and_seeded_resets():
     """The same seed gives the same episode; the expert, asked at every visited state, puts the can in its bin
     (robosuite's own _check_success), turning the hand on the way."""

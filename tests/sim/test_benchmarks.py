@@ -44,8 +44,11 @@ def test_scene_config_follows_the_objects():
     assert is_robosuite(rs) and (rs.task, rs.height, rs.width) == ("Lift", 48, 64)
     pb = scene_config(resolve_objects("duck"), 48, 64, close="env")
     assert isinstance(pb, SceneConfig) and (pb.height, pb.width, pb.close) == (48, 64, "env")
-    with pytest.raises(ValueError, match="robosuite's gripper is the policy's"):
+    with pytest.raises(ValueError, match="robosuite has no close where a close lifts"):
         scene_config(resolve_objects("robosuite:Lift"), close="env")
+    assert scene_config(resolve_objects("robosuite:Lift"), close="depth").close == "depth"
+    with pytest.raises(ValueError, match="only on Lift"):
+        scene_config(resolve_objects("robosuite:PickPlaceCan"), close="depth")
     assert expert_name(rs, "deadline") == "robosuite-scripted" and expert_name(pb, "capped") == "capped"
 
 
@@ -53,6 +56,9 @@ def test_config_dicts_round_trip_to_their_own_simulator():
     rs = RobosuiteConfig(task="PickPlaceCan", height=40, start_radius=(0.2, 0.25))
     back = config_from_dict(rs.to_dict())
     assert is_robosuite(back) and back == rs
+    assert "close" not in rs.to_dict()  # the policy's close: dicts (env_args, cache keys) as before it had a choice
+    depth = RobosuiteConfig(task="Lift", close="depth")
+    assert depth.to_dict()["close"] == "depth" and config_from_dict(depth.to_dict()) == depth
     pb = SceneConfig(height=40, close="env")
     assert config_from_dict(pb.to_dict()) == pb
     assert not is_robosuite(config_from_dict(None))

@@ -35,8 +35,9 @@ def test_bad_object_set_is_an_input_error(tmp_path):
 @pytest.mark.parametrize("args, message", [
     (["collect", "--objects", "robosuite:Lift,duck"], "runs alone"),
     (["collect", "--objects", "robosuite:Stack"], "robosuite tasks are Lift, PickPlaceCan"),
-    (["collect", "--objects", "robosuite:Lift", "--close", "env"], "robosuite's gripper is the policy's"),
-    (["eval", "--objects", "robosuite:Lift", "--close", "env"], "robosuite's gripper is the policy's"),
+    (["collect", "--objects", "robosuite:Lift", "--close", "env"], "robosuite has no close where a close lifts"),
+    (["eval", "--objects", "robosuite:Lift", "--close", "env"], "robosuite has no close where a close lifts"),
+    (["eval", "--objects", "robosuite:PickPlaceCan", "--close", "depth"], "only on Lift"),
     (["collect", "--objects", "robosuite:Lift", "--expert", "capped"], "one expert, robosuite-scripted"),
     (["collect", "--objects", "robosuite:Lift", "--depth"], "RGB only"),
     (["collect", "--objects", "duck", "--dart", "--dart-steps", "9-3"], "one window FIRST-LAST"),
