@@ -6,9 +6,9 @@ test), with no memory, so DART and DAgger can ask it for a label at any visited 
 
 * not holding the object: approach the top-down grasp whose yaw needs the least rotation from the current hand
   (the cube's four faces, the can's any yaw) down a funnel (:func:`approach_goal`): the goal is the point of the
-  vertical line through the grasp at a height that grows with the hand's misalignment, from the grasp itself
-  (aligned) to the pre-grasp 10 cm above it (≥ ``FUNNEL_XY`` off the line or ``FUNNEL_ROT`` off the grasp's
-  rotation), fingers open; at the grasp, close. Closed on nothing: open and back up.
+  vertical line through the grasp at a height that grows with the hand's misalignment beyond the close's own
+  tolerance, from the grasp itself to the pre-grasp 10 cm above it (``FUNNEL_XY`` / ``FUNNEL_ROT`` beyond it),
+  fingers open; at the grasp, close. Closed on nothing: open and back up.
 * holding it: Lift raises it (success: cube 4 cm above the table); PickPlaceCan raises it clear of the bins,
   carries it above its quadrant of the target bin, lowers it and opens (success: the can in that quadrant and the
   hand away from it).
@@ -21,7 +21,8 @@ The label is continuous in the hand pose away from the close and the grasp-yaw s
 train on it at states the expert itself never visits. Before 2026-12-21 a hand more than 1 cm or 0.1 rad off the
 line was sent back to the pre-grasp from any height: the demos (always on the line) only descend, while 64–76 % of
 the open-gripper labels of robosuite-lite4's DAgger aggregates said "up" (demos 0 %, DART's 14 %), and DAgger's
-policies hovered 4–9 cm above the cube and never closed (docs/runs/robosuite-funnel).
+policies hovered 4–9 cm above the cube and never closed (docs/runs/robosuite-funnel). A first funnel without the dead
+zone still sent a hand 1.4 cm above the grasp, aligned but 7° off, up 2.8 cm.
 """
 
 from __future__ import annotations
@@ -41,8 +42,9 @@ from spartn.geometry import (
     make_pose,
 )
 
-#: The approach funnel (:func:`approach_goal`): a hand this far off the grasp's vertical line (m), or turned this far
-#: from the grasp's rotation (rad), aims at the pre-grasp; less aims proportionally lower, down to the grasp.
+#: The approach funnel (:func:`approach_goal`): a hand within the close's own tolerance of the grasp's vertical line
+#: (``AT_GRASP_XY`` m) and rotation (``AT_GRASP_ROT`` rad) aims at the grasp; each FUNNEL_XY / FUNNEL_ROT beyond
+#: them raises the aim by STANDOFF, up to the pre-grasp.
 FUNNEL_XY = 0.03
 FUNNEL_ROT = 0.30
 #: At the grasp: where closing the fingers is the label.
@@ -78,17 +80,19 @@ def step_towards(T_ee_target: np.ndarray, max_pos: float = MAX_STEP_POS, max_rot
 
 
 def approach_goal(T_world_ee: np.ndarray, T_world_grasp: np.ndarray, standoff: float = STANDOFF,
-                  funnel_xy: float = FUNNEL_XY, funnel_rot: float = FUNNEL_ROT) -> np.ndarray:
+                  funnel_xy: float = FUNNEL_XY, funnel_rot: float = FUNNEL_ROT, free_xy: float = AT_GRASP_XY,
+                  free_rot: float = AT_GRASP_ROT) -> np.ndarray:
     """The approach's goal ``T_world_goal`` (4, 4) from the hand ``T_world_ee`` towards a top-down grasp: the grasp's
-    rotation, on the vertical line through it, ``h = standoff · min(1, max(xy / funnel_xy, θ / funnel_rot))`` above
-    it (xy: the hand's horizontal distance from the line; θ: its rotation from the grasp's).
+    rotation, on the vertical line through it, at ``h = standoff · clip(max((xy − free_xy) / funnel_xy,
+    (θ − free_rot) / funnel_rot), 0, 1)`` above it (xy: the hand's horizontal distance from the line; θ: its
+    rotation from the grasp's). Inside ``free_xy`` / ``free_rot``, the close's own tolerance, the goal is the grasp.
 
     Continuous in the hand pose: a hand slightly off the line keeps descending while it aligns, one far off (or below
     the funnel, beside the object) rises towards the pre-grasp first."""
     xy = float(np.linalg.norm(T_world_ee[:2, 3] - T_world_grasp[:2, 3]))
     rot = float(Rotation.from_matrix(T_world_ee[:3, :3].T @ T_world_grasp[:3, :3]).magnitude())
     goal = np.array(T_world_grasp, dtype=np.float64, copy=True)
-    goal[2, 3] += standoff * min(1.0, max(xy / funnel_xy, rot / funnel_rot))
+    goal[2, 3] += standoff * float(np.clip(max((xy - free_xy) / funnel_xy, (rot - free_rot) / funnel_rot), 0.0, 1.0))
     return goal
 
 

@@ -7,7 +7,14 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from spartn.envs.robosuite import OSC_OUTPUT_MAX, STANDOFF, in_gripper, look_at, osc_pose_delta, top_down
-from spartn.envs.robosuite_expert import FUNNEL_ROT, FUNNEL_XY, approach_goal, step_towards
+from spartn.envs.robosuite_expert import (
+    AT_GRASP_ROT,
+    AT_GRASP_XY,
+    FUNNEL_ROT,
+    FUNNEL_XY,
+    approach_goal,
+    step_towards,
+)
 from spartn.geometry import decode_action, encode_action, invert, make_pose, pose_from_vector
 
 
@@ -84,16 +91,21 @@ def test_approach_goal_funnels_from_the_pre_grasp_down_to_the_grasp():
     # Aligned, at any height: the grasp itself.
     for h in (0.02, 0.07, 0.25):
         np.testing.assert_allclose(approach_goal(_hand(grasp[:3, 3] + [0, 0, h], 0.3), grasp), grasp, atol=1e-12)
+    # Inside the close's tolerance (the state DAgger's round-1 policy of robosuite-funnel stalled at: 1.4 cm above,
+    # aligned, 7° off): the grasp.
+    np.testing.assert_allclose(approach_goal(_hand(grasp[:3, 3] + [0.002, -0.003, 0.014], 0.3 + 0.13), grasp), grasp,
+                               atol=1e-12)
     # Far off the line (or turned far): the pre-grasp, with the grasp's rotation.
-    for hand in (_hand(above + [FUNNEL_XY, 0, 0], 0.3), _hand(above + [0.2, 0.1, 0.1], -1.0),
-                 _hand(above, 0.3 + FUNNEL_ROT + 0.05)):
+    for hand in (_hand(above + [FUNNEL_XY + AT_GRASP_XY, 0, 0], 0.3), _hand(above + [0.2, 0.1, 0.1], -1.0),
+                 _hand(above, 0.3 + AT_GRASP_ROT + FUNNEL_ROT + 0.05)):
         goal = approach_goal(hand, grasp)
         np.testing.assert_allclose(goal[:3, :3], grasp[:3, :3], atol=1e-12)
         np.testing.assert_allclose(goal[:3, 3], above, atol=1e-12)
-    # In between: on the line, a height proportional to the larger of the two misalignments.
-    goal = approach_goal(_hand(grasp[:3, 3] + [0.4 * FUNNEL_XY, 0, 0.05], 0.3), grasp)
+    # In between: on the line, a height proportional to the larger of the two misalignments beyond the tolerance.
+    goal = approach_goal(_hand(grasp[:3, 3] + [AT_GRASP_XY + 0.4 * FUNNEL_XY, 0, 0.05], 0.3), grasp)
     np.testing.assert_allclose(goal[:3, 3], grasp[:3, 3] + [0, 0, 0.4 * STANDOFF], atol=1e-12)
-    goal = approach_goal(_hand(grasp[:3, 3] + [0.1 * FUNNEL_XY, 0, 0.05], 0.3 + 0.5 * FUNNEL_ROT), grasp)
+    goal = approach_goal(_hand(grasp[:3, 3] + [0.5 * AT_GRASP_XY, 0, 0.05], 0.3 + AT_GRASP_ROT + 0.5 * FUNNEL_ROT),
+                         grasp)
     np.testing.assert_allclose(goal[:3, 3], grasp[:3, 3] + [0, 0, 0.5 * STANDOFF], atol=1e-9)
 
 
