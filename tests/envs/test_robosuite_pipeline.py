@@ -62,6 +62,22 @@ def test_evaluate_the_expert_on_a_robosuite_task(tmp_path):
     assert random["trials"][0]["steps"] == 3 and not random["trials"][0]["success"]
 
 
+def test_depth_close_through_collect_and_evaluate(tmp_path):
+    """``close="depth"`` travels from collect into the file's env_args, demos still close by the expert's g (their
+    labels hold a close), and evaluate's scene closes for the expert's motion by the heuristic, well before the cap."""
+    from spartn.data import read_meta
+    from spartn.sim.benchmarks import config_from_meta
+
+    path = collect("robosuite:Lift", episodes=1, seed=0, out=tmp_path / "d.hdf5", image_size=48, quiet=True,
+                   close="depth")
+    meta = read_meta(path)
+    assert config_from_meta(meta).close == "depth"
+    (demo,), _ = load_demos(path)
+    assert demo.success and (demo.actions[:, 6] > 0).any()
+    r = evaluate("expert", "robosuite:Lift", trials=2, seed=5, out_dir=tmp_path / "ev", quiet=True, close="depth")
+    assert r["success_rate"] == 1.0 and all(t["steps"] < 15 for t in r["trials"])  # the cap is 40
+
+
 def test_dagger_relabels_robosuite_rollouts_with_robosuite_s_expert():
     cfg = RobosuiteConfig(task="Lift", height=48, width=48)
     objs = resolve_objects("robosuite:Lift")
