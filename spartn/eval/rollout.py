@@ -176,6 +176,13 @@ def rollout_episode(scene, policy, max_steps: int = 40, expert=None, record_imag
     )
 
 
+def first_close(actions: np.ndarray) -> int | None:
+    """The first step whose action asks to close (g > 0) in an episode's (N, 7) actions, or None: a failure that
+    never asked is "lost" (or hesitant), one that did closed in the wrong place (the report's Diagnostics)."""
+    closes = np.flatnonzero(np.asarray(actions).reshape(-1, 7)[:, 6] > 0)
+    return int(closes[0]) if len(closes) else None
+
+
 def trial_seed(seed: int, object_name: str, trial: int) -> int:
     """The scene seed of one trial: a function of (seed, object name, trial) only, identical for every method."""
     return int(np.random.SeedSequence([int(seed), zlib.crc32(object_name.encode()), int(trial)]).generate_state(1)[0])
@@ -211,7 +218,8 @@ def _run_trial(job: tuple) -> dict:
     reset_scene(scene, ObjectSpec.from_dict(obj_dict), scene_seed)
     _reset_policy(policy, scene_seed)
     rec = rollout_episode(scene, policy, max_steps=max_steps, record_images=video)
-    out = {"object": obj_dict["name"], "trial": t, "seed": scene_seed, "success": rec.success, "steps": rec.steps}
+    out = {"object": obj_dict["name"], "trial": t, "seed": scene_seed, "success": rec.success, "steps": rec.steps,
+           "first_close": first_close(rec.actions)}
     if video:
         frames = list(rec.images)
         final, _ = scene.observe()
@@ -384,7 +392,8 @@ def summarize(trials: list[dict]) -> dict:
         "success_rate": rate,
         "stderr": float(np.sqrt(rate * (1 - rate) / n)) if n else 0.0,
         "per_object": {k: float(np.mean(v)) for k, v in per_object.items()},
-        "trials": [{k: t[k] for k in ("object", "trial", "seed", "success", "steps")} for t in trials],
+        "trials": [{k: t[k] for k in ("object", "trial", "seed", "success", "steps", "first_close") if k in t}
+                   for t in trials],
     }
 
 

@@ -121,6 +121,21 @@ def capped_failures(out: Path, methods, seeds, sets) -> dict:
     return table
 
 
+def never_closed_failures(out: Path, methods, seeds, sets) -> dict:
+    """``{method: {set: fraction}}``: of all failed episodes (pooled over seeds), how many never asked to close
+    (the trials' ``first_close`` is None). Only where the policy's g closes, and only for sets whose every failed
+    trial records it (evaluations before 2026-12-21 do not). On robosuite, which does not end an episode at a close,
+    every failure is capped; this is the split that tells "never closed" from "closed in the wrong place" there."""
+    table: dict = {}
+    for m in methods:
+        for set_name in sets:
+            failed = [t for r in _eval_results(out, m, seeds, set_name) for t in r.get("trials", [])
+                      if not t["success"]]
+            if failed and all("first_close" in t for t in failed):
+                table.setdefault(m.name, {})[set_name] = sum(t["first_close"] is None for t in failed) / len(failed)
+    return table
+
+
 def _action_error_job(job: dict) -> dict:
     """One policy's offline action error on the data file, written to its cache file (a farm job)."""
     from spartn.distributed import usable_threads
@@ -172,10 +187,14 @@ def action_error_table(out: Path, methods, seeds, data: Path, policy_dir, worker
     return {name: {k: float(np.mean([r[k] for r in rs])) for k in rs[0]} for name, rs in rows.items() if rs}
 
 
-def diagnostics_markdown(capped: dict, errors: dict, methods, sets, data_name: str) -> list[str]:
-    """The "why" table under Table 1: failure kind per set and the offline action error per method."""
+def diagnostics_markdown(capped: dict, errors: dict, methods, sets, data_name: str,
+                         never_closed: dict | None = None) -> list[str]:
+    """The "why" table under Table 1: failure kind per set (capped; never closed, where the policy closes) and the
+    offline action error per method."""
     if not capped and not errors:
         return []
+    never_closed = never_closed or {}
+    nc_sets = [s for s in sets if any(s in v for v in never_closed.values())]
     lines = [
         "",
         "## Diagnostics",
@@ -187,15 +206,22 @@ def diagnostics_markdown(capped: dict, errors: dict, methods, sets, data_name: s
            "dart.hdf5": "(DART's demos: states off the expert's path, expert labels; `dart` trains on them, so its "
                         "row is a training error; `report.heldout_dart_episodes` collects held-out ones)."}.get(
             data_name, "(the training demos, as no DART demos were collected: a training error)."),
+    ]
+    if nc_sets:
+        lines[-1] += (" Never closed: the share of failed episodes in which the policy's g never asked for a close "
+                      "(the rest asked, in the wrong place).")
+    lines += [
         "",
-        "| Method | " + " | ".join(f"capped, {s}" for s in sets)
+        "| Method | " + " | ".join([f"capped, {s}" for s in sets] + [f"never closed, {s}" for s in nc_sets])
         + " | translation error (mm) | rotation error (°) | gripper disagreement |",
-        "|---|" + "---|" * (len(sets) + 3),
+        "|---|" + "---|" * (len(sets) + len(nc_sets) + 3),
     ]
     for m in methods:
         c = capped.get(m.name, {})
+        nc = never_closed.get(m.name, {})
         e = errors.get(m.name)
         cells = [f"{100 * c[s]:.0f} %" if s in c else "—" for s in sets]
+        cells += [f"{100 * nc[s]:.0f} %" if s in nc else "—" for s in nc_sets]
         if e:
             cells += [f"{1000 * e['translation_error_m']:.2f}", f"{np.degrees(e['rotation_error_rad']):.2f}",
                       f"{100 * e['gripper_disagreement']:.1f} %"]
@@ -363,6 +389,9 @@ def write_report(out: Path, config: dict, methods, seeds, timings: dict, policy_
     report = out / "report"
     report.mkdir(parents=True, exist_ok=True)
     capped = capped_failures(out, methods, seeds, sets)
+    # Whether a policy asked to close only means something where its g closes (not under close = env | depth).
+    never = never_closed_failures(out, methods, seeds, sets) \
+        if config.get("collect", {}).get("close", "policy") == "policy" else {}
     # Offline action error on DART's demos: states off the expert's path, labelled by the expert.
     # The runner's held-out file exists once its stage ran: no fallback past it, so a missing one fails, not hides.
     data = Path(error_data) if error_data is not None else \
@@ -371,9 +400,10 @@ def write_report(out: Path, config: dict, methods, seeds, timings: dict, policy_
         if data is not None else {}
     results = {"profile": config["experiment"].get("profile"), "methods": table, "gate": gate, "timings": timings,
                "config": config,
-               "diagnostics": {"capped_failure_fraction": capped, "action_error": errors,
+               "diagnostics": {"capped_failure_fraction": capped, "never_closed_fraction": never,
+                               "action_error": errors,
                                "action_error_data": data.name if data is not None else None}}
-    diag = diagnostics_markdown(capped, errors, methods, sets, data.name if data is not None else "—")
+    diag = diagnostics_markdown(capped, errors, methods, sets, data.name if data is not None else "—", never)
     for name, text in (
         ("results.json", json.dumps(results, indent=2)),
         ("results.md", markdown_tables(table, methods, sets, config, timings, diag,

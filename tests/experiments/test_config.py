@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from spartn.experiments import PROFILES, load_profile, parse_method
@@ -170,6 +171,35 @@ def test_capped_failures_split_failed_episodes_by_kind(tmp_path):
     assert capped == {"bc": {"heldout-ood": pytest.approx(4 / 6)}}
     md = "\n".join(diagnostics_markdown(capped, {}, methods, ["heldout-ood"], "dart.hdf5"))
     assert "| bc | 67 % | — | — | — |" in md and "| spartn | — |" in md
+
+
+def test_never_closed_splits_failures_where_every_one_is_capped(tmp_path):
+    """robosuite does not end an episode at a close, so every failure is capped; the trials' first_close tells the
+    failures that never asked to close from those that closed in the wrong place. Sets with a failed trial that
+    predates the field get no figure."""
+    from spartn.eval.rollout import first_close
+    from spartn.experiments.report import never_closed_failures
+
+    assert first_close(np.array([[0] * 6 + [-1.0], [0] * 6 + [0.3], [0] * 6 + [1.0]])) == 1
+    assert first_close(np.zeros((3, 7))) is None and first_close(np.zeros((0, 7))) is None
+    trials = [{"success": True, "steps": 9, "first_close": 6}, {"success": False, "steps": 40, "first_close": None},
+              {"success": False, "steps": 40, "first_close": 12}, {"success": False, "steps": 40, "first_close": None}]
+    old = [{"success": False, "steps": 40}]
+    for method, set_name, body in (("bc", "robosuite:Lift", trials), ("dart", "robosuite:Lift", trials[:3] + old)):
+        for seed in (0, 1):
+            p = tmp_path / "eval" / method / f"seed_{seed}" / set_name
+            p.mkdir(parents=True)
+            (p / "results.json").write_text(json.dumps({"success_rate": 0.25, "max_steps": 40, "trials": body}))
+    methods = [parse_method("bc"), parse_method("dart")]
+    never = never_closed_failures(tmp_path, methods, [0, 1], ["robosuite:Lift"])
+    assert never == {"bc": {"robosuite:Lift": pytest.approx(2 / 3)}}
+    from spartn.experiments.report import capped_failures, diagnostics_markdown
+
+    capped = capped_failures(tmp_path, methods, [0, 1], ["robosuite:Lift"])
+    md = "\n".join(diagnostics_markdown(capped, {}, methods, ["robosuite:Lift"], "dart.hdf5", never))
+    assert "| Method | capped, robosuite:Lift | never closed, robosuite:Lift |" in md
+    assert "| bc | 100 % | 67 % | — | — | — |" in md and "| dart | 100 % | — | — | — | — |" in md
+    assert "never closed" not in "\n".join(diagnostics_markdown(capped, {}, methods, ["robosuite:Lift"], "x", {}))
 
 
 def test_pretrained_weights_reach_every_training_job_and_key_it(tmp_path, monkeypatch):

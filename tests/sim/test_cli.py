@@ -22,7 +22,10 @@ def test_collect_and_eval_commands(tmp_path):
                             str(tmp_path / "ev"), "--quiet"])
     assert r.exit_code == 0, r.output
     assert "success rate: 0.0%" in r.output
-    assert len(json.loads((tmp_path / "ev" / "results.json").read_text())["trials"]) == 2
+    trials = json.loads((tmp_path / "ev" / "results.json").read_text())["trials"]
+    assert len(trials) == 2
+    # The policy's first close is recorded; on the bundled benchmark (close="policy") it ends the episode.
+    assert all(t["first_close"] is None and t["steps"] == 40 or t["steps"] == t["first_close"] + 1 for t in trials)
 
 
 def test_bad_object_set_is_an_input_error(tmp_path):
