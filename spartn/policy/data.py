@@ -14,8 +14,10 @@ Every sample also carries its step index t within its episode, for the optional 
 
 from __future__ import annotations
 
+import glob
 import hashlib
 import json
+import re
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -205,8 +207,11 @@ def augmented_images(path: str | Path, names: Sequence[str], size: tuple[int, in
             except OSError as err:
                 raise DatasetError(path, None, f"obs/{IMAGE_KEY}", f"cannot write the decoded image cache {cache.name} "
                                    f"beside the file ({err.strerror or err})") from None
-        for old in path.parent.glob(f"{path.name}.images-*.npy"):
-            if old != cache:
+        # Older caches of this file go; temp files (``….npy.tmp-<host>-<pid>.npy``) also end in .npy, and one may
+        # be another training worker decoding the same cache right now (two seeds start together): keep those.
+        stale = re.compile(rf"{re.escape(path.name)}\.images-[0-9a-f]{{16}}\.npy")
+        for old in path.parent.glob(f"{glob.escape(path.name)}.images-*.npy"):
+            if old != cache and stale.fullmatch(old.name):
                 old.unlink(missing_ok=True)
     return np.load(cache, mmap_mode="r")
 

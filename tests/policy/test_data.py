@@ -125,6 +125,28 @@ def test_augmented_images_stream_from_a_memory_mapped_cache(tmp_path, demos_file
     assert not list(tmp_path.glob("*.tmp-*"))
 
 
+def test_a_decode_keeps_another_live_worker_s_temp_file_of_the_same_cache(tmp_path, demos_file):
+    """Two training workers that start together both decode the cache; the one finishing first removed the other's
+    temp file (it ends in .npy too) with the stale caches, and the other's rename failed (robosuite-depth, 2026-12-21:
+    "cannot write the decoded image cache … (No such file or directory)")."""
+    import os
+
+    from spartn.atomic import temp_path
+
+    aug = write_synthetic(tmp_path / "aug.hdf5", n_demos=4, steps=5, seed=9, augmented=True)
+    images = load_training_data(demos_file, aug).augmented.images
+    cache = Path(images.filename)
+    del images
+    cache.unlink()
+    host = temp_path(cache).name.rsplit("-", 1)[0]  # "<cache>.tmp-<host>"
+    other = tmp_path / f"{host}-{os.getppid()}.npy"  # a live writer's temp: the parent process is alive
+    other.write_bytes(b"half a cache, still being written")
+    older = tmp_path / "aug.hdf5.images-0123456789abcdef.npy"  # a stale cache of an earlier selection
+    older.write_bytes(b"old")
+    again = load_training_data(demos_file, aug).augmented.images
+    assert Path(again.filename) == cache and other.exists() and not older.exists()
+
+
 def test_a_decode_killed_part_way_leaves_no_temp_file_behind(tmp_path, demos_file):
     from spartn.atomic import temp_path
     from tests.test_atomic import dead_pid
