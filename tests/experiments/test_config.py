@@ -72,7 +72,7 @@ def test_robosuite_lite_follows_the_protocol_on_robosuite_s_lift():
         objs = resolve_objects(set_name)
         assert robosuite_task(objs) == "Lift" and len(objs) * trials_per_object(config["eval"], len(objs)) >= 100
     assert config["report"]["heldout_dart_episodes"] > 0  # the action error on placements no policy trained on
-    assert config["collect"]["close"] == "policy" and config["collect"]["dart_steps"] == [1, 6]
+    assert config["collect"]["close"] == "depth" and config["collect"]["dart_steps"] == [1, 6]  # GA-DDPG's close
     assert config["dagger"]["label_steps"] == [0, 40]
 
 
