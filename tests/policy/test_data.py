@@ -125,12 +125,9 @@ def test_augmented_images_stream_from_a_memory_mapped_cache(tmp_path, demos_file
     assert not list(tmp_path.glob("*.tmp-*"))
 
 
-def test_a_decode_keeps_another_live_worker_s_temp_file_of_the_same_cache(tmp_path, demos_file):
-    """Two training workers that start together both decode the cache; the one finishing first removed the other's
-    temp file (it ends in .npy too) with the stale caches, and the other's rename failed (robosuite-depth, 2026-12-21:
-    "cannot write the decoded image cache … (No such file or directory)")."""
-    import os
-
+def _cache_removed_after_a_decode(tmp_path, demos_file):
+    """(augmented file, its image cache's path, the cache's temp-file prefix ``<cache>.tmp-<host>``): decoded once,
+    then the cache deleted, so the next load decodes again."""
     from spartn.atomic import temp_path
 
     aug = write_synthetic(tmp_path / "aug.hdf5", n_demos=4, steps=5, seed=9, augmented=True)
@@ -138,7 +135,16 @@ def test_a_decode_keeps_another_live_worker_s_temp_file_of_the_same_cache(tmp_pa
     cache = Path(images.filename)
     del images
     cache.unlink()
-    host = temp_path(cache).name.rsplit("-", 1)[0]  # "<cache>.tmp-<host>"
+    return aug, cache, temp_path(cache).name.rsplit("-", 1)[0]
+
+
+def test_a_decode_keeps_another_live_worker_s_temp_file_of_the_same_cache(tmp_path, demos_file):
+    """Two training workers that start together both decode the cache; the one finishing first removed the other's
+    temp file (it ends in .npy too) with the stale caches, and the other's rename failed (robosuite-depth, 2026-12-21:
+    "cannot write the decoded image cache … (No such file or directory)")."""
+    import os
+
+    aug, cache, host = _cache_removed_after_a_decode(tmp_path, demos_file)
     other = tmp_path / f"{host}-{os.getppid()}.npy"  # a live writer's temp: the parent process is alive
     other.write_bytes(b"half a cache, still being written")
     older = tmp_path / "aug.hdf5.images-0123456789abcdef.npy"  # a stale cache of an earlier selection
@@ -148,15 +154,9 @@ def test_a_decode_keeps_another_live_worker_s_temp_file_of_the_same_cache(tmp_pa
 
 
 def test_a_decode_killed_part_way_leaves_no_temp_file_behind(tmp_path, demos_file):
-    from spartn.atomic import temp_path
     from tests.test_atomic import dead_pid
 
-    aug = write_synthetic(tmp_path / "aug.hdf5", n_demos=4, steps=5, seed=9, augmented=True)
-    images = load_training_data(demos_file, aug).augmented.images
-    cache = Path(images.filename)
-    del images
-    cache.unlink()
-    host = temp_path(cache).name.rsplit("-", 1)[0]  # "<cache>.tmp-<host>"
+    aug, cache, host = _cache_removed_after_a_decode(tmp_path, demos_file)
     stale = tmp_path / f"{host}-{dead_pid()}.npy"  # what kill -9 during the decode leaves
     stale.write_bytes(b"half a cache")
     again = load_training_data(demos_file, aug).augmented.images
