@@ -162,10 +162,10 @@ def in_gripper(depth: np.ndarray, on_object: np.ndarray, K: np.ndarray, T_ee_cam
 
     The bundled benchmark's :meth:`GraspScene.object_in_gripper <spartn.sim.scene.GraspScene.object_in_gripper>`
     asks the same of its own hand inline."""
+    from spartn.nerf.rays import pixel_directions
+
     H, W = on_object.shape
-    v, u = np.nonzero(on_object)
-    uv1 = np.stack([u + 0.5, v + 0.5, np.ones(len(u))], axis=-1)
-    p_cam = uv1 @ np.linalg.inv(np.asarray(K, dtype=np.float64)).T * np.asarray(depth)[v, u, None]
+    p_cam = pixel_directions(K, H, W)[on_object] * np.asarray(depth)[on_object, None]  # rays at z = 1, × depth
     p_ee = p_cam @ np.asarray(T_ee_cam)[:3, :3].T + np.asarray(T_ee_cam)[:3, 3]
     lo, hi = np.asarray(box, dtype=np.float64).T
     inside = ((p_ee >= lo) & (p_ee <= hi)).all(axis=1)

@@ -31,7 +31,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from spartn.data import DatasetMeta, Demo
-from spartn.envs.robosuite import STANDOFF, top_down
+from spartn.envs.robosuite import CLOSE_MODES, STANDOFF, top_down
 from spartn.geometry import (
     GRIPPER_CLOSE,
     GRIPPER_OPEN,
@@ -288,7 +288,7 @@ if __name__ == "__main__":  # python -m spartn.envs.robosuite_expert --task Lift
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--policy", default="expert", choices=["expert", "random"])
-    parser.add_argument("--close", default="policy", choices=["policy", "depth"],
+    parser.add_argument("--close", default="policy", choices=list(CLOSE_MODES),
                         help="who closes: the actions' g, or (Lift) the scene's depth heuristic")
     args = parser.parse_args()
     result = success_rate(args.task, args.episodes, args.seed, args.policy, log=lambda m: print(m, flush=True),
