@@ -100,25 +100,26 @@ def paired_vs_bc(out: Path, methods, seeds, sets, baseline: str = "bc") -> dict:
     return table
 
 
+def _failure_fraction(out: Path, methods, seeds, sets, kind, needs: str | None = None) -> dict:
+    """``{method: {set: fraction}}`` of failed episodes (pooled over seeds) for which ``kind(trial, result)`` holds.
+    ``needs``: a trial field every failure must record, or the set is left out (older evaluations lack it)."""
+    table: dict = {}
+    for m in methods:
+        for set_name in sets:
+            failed = [(t, r) for r in _eval_results(out, m, seeds, set_name) for t in r.get("trials", [])
+                      if not t["success"]]
+            if failed and (needs is None or all(needs in t for t, _ in failed)):
+                table.setdefault(m.name, {})[set_name] = sum(bool(kind(t, r)) for t, r in failed) / len(failed)
+    return table
+
+
 def capped_failures(out: Path, methods, seeds, sets) -> dict:
     """``{method: {set: fraction}}``: of all failed episodes (pooled over seeds), how many ran out of steps.
 
     A failure is either *capped* (the policy never closed the gripper within ``max_steps``: it hovered or
     drifted) or a closing in the wrong place. The split tells "the policy is lost" from "the grasp is off".
     """
-    table: dict = {}
-    for m in methods:
-        for set_name in sets:
-            failed = capped = 0
-            for r in _eval_results(out, m, seeds, set_name):
-                cap = int(r.get("max_steps", 40))
-                for t in r.get("trials", []):
-                    if not t["success"]:
-                        failed += 1
-                        capped += int(t["steps"] >= cap)
-            if failed:
-                table.setdefault(m.name, {})[set_name] = capped / failed
-    return table
+    return _failure_fraction(out, methods, seeds, sets, lambda t, r: t["steps"] >= int(r.get("max_steps", 40)))
 
 
 def never_closed_failures(out: Path, methods, seeds, sets) -> dict:
@@ -126,14 +127,7 @@ def never_closed_failures(out: Path, methods, seeds, sets) -> dict:
     (the trials' ``first_close`` is None). Only where the policy's g closes, and only for sets whose every failed
     trial records it (evaluations before 2026-12-21 do not). On robosuite, which does not end an episode at a close,
     every failure is capped; this is the split that tells "never closed" from "closed in the wrong place" there."""
-    table: dict = {}
-    for m in methods:
-        for set_name in sets:
-            failed = [t for r in _eval_results(out, m, seeds, set_name) for t in r.get("trials", [])
-                      if not t["success"]]
-            if failed and all("first_close" in t for t in failed):
-                table.setdefault(m.name, {})[set_name] = sum(t["first_close"] is None for t in failed) / len(failed)
-    return table
+    return _failure_fraction(out, methods, seeds, sets, lambda t, r: t["first_close"] is None, needs="first_close")
 
 
 def _action_error_job(job: dict) -> dict:
