@@ -134,16 +134,35 @@ def sweep_stale(target=None, folder=None) -> list[Path]:
     return removed
 
 
+#: Set by :func:`exit_on_sigterm`'s handler: this process has been asked to stop (:func:`call_unless_stopped`).
+_SIGTERM_RECEIVED = False
+
+
 def exit_on_sigterm() -> None:
     """Turn SIGTERM (a cluster's pre-emption, ``kill``) into ``SystemExit(143)``, so ``finally`` blocks and the
     cleanup of :func:`atomic_path` run as they do on Ctrl-C. A no-op outside the main thread, where Python
     allows no signal handler."""
 
     def _exit(signum, frame):
+        global _SIGTERM_RECEIVED
+        _SIGTERM_RECEIVED = True
         raise SystemExit(128 + signum)
 
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _exit)
+
+
+def call_unless_stopped(fn, job):
+    """``fn(job)`` in a pool worker, unless this worker has had SIGTERM (:func:`exit_on_sigterm`): then
+    ``SystemExit(143)`` before the job starts.
+
+    A process pool's worker catches the ``SystemExit`` that SIGTERM raises in its job, reports it as that job's
+    failure and takes the next queued job, so a ``kill`` of the whole process group used to start one more job per
+    worker in the seconds before the main process stopped them (a run stopped in ``train`` left ``started.json``
+    in two policy folders that had not been reached yet)."""
+    if _SIGTERM_RECEIVED:
+        raise SystemExit(128 + signal.SIGTERM)
+    return fn(job)
 
 
 def stop_children(grace: float = 5.0) -> None:

@@ -170,14 +170,14 @@ def map_jobs(
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
-        from spartn.atomic import exit_on_sigterm, workers_stopped_on_sigterm
+        from spartn.atomic import call_unless_stopped, exit_on_sigterm, workers_stopped_on_sigterm
 
         results: list[Any] = [None] * len(jobs)
         with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=mp.get_context("spawn"),
                                  max_tasks_per_child=1 if fresh_process else None,
                                  initializer=exit_on_sigterm) as pool, \
                 workers_stopped_on_sigterm():
-            futures = {pool.submit(fn, job): i for i, job in enumerate(jobs)}
+            futures = {pool.submit(call_unless_stopped, fn, job): i for i, job in enumerate(jobs)}
             for fut in as_completed(futures):
                 results[futures[fut]] = fut.result()
                 bar.advance(task)

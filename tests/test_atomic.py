@@ -141,3 +141,61 @@ def test_sigterm_stops_a_pools_workers_at_once_and_they_remove_their_temp_files(
             os.killpg(proc.pid, signal.SIGKILL)
         except ProcessLookupError:
             pass
+
+
+def _marked_slow_write(path: str) -> None:
+    """:func:`_slow_write`, leaving a ``<path>.started`` marker first (which jobs a worker began)."""
+    Path(path + ".started").write_text("")
+    _slow_write(path)
+
+
+def test_sigterm_to_the_group_starts_no_queued_job(tmp_path):
+    """``kill -- -PGID`` reaches the workers too. A pool worker reports its job's SystemExit as a failure and takes
+    the next queued job, so the stop used to begin one more job per worker (stop 45's run left ``started.json`` in
+    policy folders it had not reached). Now a worker that has had SIGTERM starts nothing."""
+    names = [str(tmp_path / f"{c}.bin") for c in "abcdef"]
+    code = textwrap.dedent(f"""
+        from spartn.atomic import exit_on_sigterm
+        from spartn.distributed import map_jobs
+        from tests.test_atomic import _marked_slow_write
+        exit_on_sigterm()
+        map_jobs(_marked_slow_write, {names!r}, workers=2, quiet=True)
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", code], env={**os.environ, "PYTHONPATH": str(ROOT)},
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while len(list(tmp_path.glob("*.tmp-*"))) < 2:  # both workers are mid-write
+            assert time.monotonic() < deadline and proc.poll() is None
+            time.sleep(0.2)
+        os.killpg(proc.pid, signal.SIGTERM)
+        assert proc.wait(timeout=60) == 128 + signal.SIGTERM
+        assert sorted(p.name for p in tmp_path.glob("*.started")) == ["a.bin.started", "b.bin.started"]
+        assert [p for p in tmp_path.iterdir() if p.suffix != ".started"] == []  # no temp file, no target
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+
+
+def test_call_unless_stopped_runs_nothing_after_sigterm():
+    code = textwrap.dedent("""
+        import os, signal
+        from spartn.atomic import call_unless_stopped, exit_on_sigterm
+        exit_on_sigterm()
+        assert call_unless_stopped(lambda j: j + 1, 1) == 2
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+        except SystemExit:
+            pass
+        ran = []
+        try:
+            call_unless_stopped(ran.append, 1)
+        except SystemExit as e:
+            assert e.code == 143 and ran == [], (e.code, ran)
+            print("stopped")
+    """)
+    out = subprocess.run([sys.executable, "-c", code], env={**os.environ, "PYTHONPATH": str(ROOT)},
+                         capture_output=True, text=True, timeout=60)
+    assert out.stdout.strip() == "stopped", out.stderr
