@@ -136,6 +136,8 @@ def sweep_stale(target=None, folder=None) -> list[Path]:
 
 #: Set by :func:`exit_on_sigterm`'s handler: this process has been asked to stop (:func:`call_unless_stopped`).
 _SIGTERM_RECEIVED = False
+#: A pool worker's copy of its pool's stop flag (:func:`init_pool_worker`), set by the main process when it stops.
+_STOP_EVENT = None
 
 
 def exit_on_sigterm() -> None:
@@ -152,15 +154,25 @@ def exit_on_sigterm() -> None:
         signal.signal(signal.SIGTERM, _exit)
 
 
+def init_pool_worker(stop_event=None) -> None:
+    """A process pool's initializer: SIGTERM unwinds the worker (:func:`exit_on_sigterm`), and it keeps its pool's
+    stop flag (a ``multiprocessing`` Event; :func:`workers_stopped_on_sigterm` sets it) for
+    :func:`call_unless_stopped`."""
+    global _STOP_EVENT
+    _STOP_EVENT = stop_event
+    exit_on_sigterm()
+
+
 def call_unless_stopped(fn, job):
-    """``fn(job)`` in a pool worker, unless this worker has had SIGTERM (:func:`exit_on_sigterm`): then
-    ``SystemExit(143)`` before the job starts.
+    """``fn(job)`` in a pool worker, unless the worker has had SIGTERM (:func:`exit_on_sigterm`) or its pool is
+    stopping (:func:`init_pool_worker`'s flag): then ``SystemExit(143)`` before the job starts.
 
     A process pool's worker catches the ``SystemExit`` that SIGTERM raises in its job, reports it as that job's
-    failure and takes the next queued job, so a ``kill`` of the whole process group used to start one more job per
-    worker in the seconds before the main process stopped them (a run stopped in ``train`` left ``started.json``
-    in two policy folders that had not been reached yet)."""
-    if _SIGTERM_RECEIVED:
+    failure and takes the next queued job, and a pool with ``max_tasks_per_child`` starts fresh workers for the jobs
+    left. So a ``kill`` of the whole process group used to go on starting jobs: a run stopped in ``train`` left
+    ``started.json`` in policy folders it had not reached, and one stopped in ``eval`` (fresh workers) kept
+    evaluating until SIGKILL."""
+    if _SIGTERM_RECEIVED or (_STOP_EVENT is not None and _STOP_EVENT.is_set()):
         raise SystemExit(128 + signal.SIGTERM)
     return fn(job)
 
@@ -184,13 +196,21 @@ def stop_children(grace: float = 5.0) -> None:
 
 
 @contextmanager
-def workers_stopped_on_sigterm(grace: float = 5.0) -> Iterator[None]:
-    """Wrap a process pool's work so that a SIGTERM of the main process (:func:`exit_on_sigterm`) stops its workers
-    at once instead of waiting for the jobs they run: a pre-empted node has seconds, a cold episode or a field fit
-    takes minutes, and a pool's shutdown waits for them. Finished units are on disk already; the interrupted ones
-    run again on the resume. Ctrl-C reaches the workers by itself (the terminal signals the whole group)."""
+def workers_stopped_on_sigterm(grace: float = 5.0, pool=None, stop_event=None) -> Iterator[None]:
+    """Wrap a process pool's work so that a SIGTERM of the main process (:func:`exit_on_sigterm`) or Ctrl-C stops
+    its workers at once instead of waiting for the jobs they run: a pre-empted node has seconds, a cold episode or
+    a field fit takes minutes, and a pool's shutdown waits for them, and for every job still queued. Finished units
+    are on disk already; the interrupted ones run again on the resume.
+
+    ``pool``: its queued jobs are cancelled. ``stop_event``: the Event its workers got from
+    :func:`init_pool_worker`, set so that a job already handed to a worker does not start
+    (:func:`call_unless_stopped`)."""
     try:
         yield
-    except SystemExit:
+    except (SystemExit, KeyboardInterrupt):
+        if stop_event is not None:
+            stop_event.set()
+        if pool is not None:
+            pool.shutdown(wait=False, cancel_futures=True)
         stop_children(grace)
         raise

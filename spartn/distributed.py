@@ -170,13 +170,15 @@ def map_jobs(
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
-        from spartn.atomic import call_unless_stopped, exit_on_sigterm, workers_stopped_on_sigterm
+        from spartn.atomic import call_unless_stopped, init_pool_worker, workers_stopped_on_sigterm
 
         results: list[Any] = [None] * len(jobs)
-        with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=mp.get_context("spawn"),
+        ctx = mp.get_context("spawn")
+        stop = ctx.Event()
+        with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx,
                                  max_tasks_per_child=1 if fresh_process else None,
-                                 initializer=exit_on_sigterm) as pool, \
-                workers_stopped_on_sigterm():
+                                 initializer=init_pool_worker, initargs=(stop,)) as pool, \
+                workers_stopped_on_sigterm(pool=pool, stop_event=stop):
             futures = {pool.submit(call_unless_stopped, fn, job): i for i, job in enumerate(jobs)}
             for fut in as_completed(futures):
                 results[futures[fut]] = fut.result()

@@ -149,17 +149,19 @@ def _marked_slow_write(path: str) -> None:
     _slow_write(path)
 
 
-def test_sigterm_to_the_group_starts_no_queued_job(tmp_path):
+@pytest.mark.parametrize("fresh_process", [False, True])
+def test_sigterm_to_the_group_starts_no_queued_job(tmp_path, fresh_process):
     """``kill -- -PGID`` reaches the workers too. A pool worker reports its job's SystemExit as a failure and takes
-    the next queued job, so the stop used to begin one more job per worker (stop 45's run left ``started.json`` in
-    policy folders it had not reached). Now a worker that has had SIGTERM starts nothing."""
+    the next queued job, and a ``fresh_process`` pool starts new workers for the jobs left, so the stop used to go
+    on starting jobs (stop 45's train stage left ``started.json`` in policy folders it had not reached; its eval
+    stage, fresh workers, kept evaluating until SIGKILL). Now no job starts after the SIGTERM."""
     names = [str(tmp_path / f"{c}.bin") for c in "abcdef"]
     code = textwrap.dedent(f"""
         from spartn.atomic import exit_on_sigterm
         from spartn.distributed import map_jobs
         from tests.test_atomic import _marked_slow_write
         exit_on_sigterm()
-        map_jobs(_marked_slow_write, {names!r}, workers=2, quiet=True)
+        map_jobs(_marked_slow_write, {names!r}, workers=2, quiet=True, fresh_process={fresh_process!r})
     """)
     proc = subprocess.Popen([sys.executable, "-c", code], env={**os.environ, "PYTHONPATH": str(ROOT)},
                             start_new_session=True)
