@@ -104,6 +104,20 @@ def _slow_write(path: str) -> None:
         time.sleep(300)
 
 
+def _start_two_writers(code: str, tmp_path: Path) -> subprocess.Popen:
+    """Run ``code`` (a pool of two workers on :func:`_slow_write`-like jobs) in its own session and return once both
+    workers are mid-write."""
+    proc = subprocess.Popen([sys.executable, "-c", code], env={**os.environ, "PYTHONPATH": str(ROOT)},
+                            start_new_session=True)
+    deadline = time.monotonic() + 120
+    while len(list(tmp_path.glob("*.tmp-*"))) < 2:
+        if time.monotonic() > deadline or proc.poll() is not None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            raise AssertionError(f"the two workers were not both mid-write (exit {proc.poll()})")
+        time.sleep(0.2)
+    return proc
+
+
 def test_sigterm_stops_a_pools_workers_at_once_and_they_remove_their_temp_files(tmp_path):
     """A pool's shutdown waits for the jobs its workers run (a cold episode, a field fit: minutes), so SIGTERM used
     to leave the main process waiting past a pre-empted node's grace period. Now it stops them within seconds."""
@@ -115,13 +129,8 @@ def test_sigterm_stops_a_pools_workers_at_once_and_they_remove_their_temp_files(
         exit_on_sigterm()
         map_jobs(_slow_write, [{str(tmp_path / "a.bin")!r}, {str(tmp_path / "b.bin")!r}], workers=2, quiet=True)
     """)
-    proc = subprocess.Popen([sys.executable, "-c", code], env={**os.environ, "PYTHONPATH": str(ROOT)},
-                            start_new_session=True)
+    proc = _start_two_writers(code, tmp_path)
     try:
-        deadline = time.monotonic() + 120
-        while len(list(tmp_path.glob("*.tmp-*"))) < 2:  # both workers are mid-write
-            assert time.monotonic() < deadline and proc.poll() is None
-            time.sleep(0.2)
         t0 = time.monotonic()
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=60) == 128 + signal.SIGTERM
@@ -163,13 +172,8 @@ def test_sigterm_to_the_group_starts_no_queued_job(tmp_path, fresh_process):
         exit_on_sigterm()
         map_jobs(_marked_slow_write, {names!r}, workers=2, quiet=True, fresh_process={fresh_process!r})
     """)
-    proc = subprocess.Popen([sys.executable, "-c", code], env={**os.environ, "PYTHONPATH": str(ROOT)},
-                            start_new_session=True)
+    proc = _start_two_writers(code, tmp_path)
     try:
-        deadline = time.monotonic() + 120
-        while len(list(tmp_path.glob("*.tmp-*"))) < 2:  # both workers are mid-write
-            assert time.monotonic() < deadline and proc.poll() is None
-            time.sleep(0.2)
         os.killpg(proc.pid, signal.SIGTERM)
         assert proc.wait(timeout=60) == 128 + signal.SIGTERM
         assert sorted(p.name for p in tmp_path.glob("*.started")) == ["a.bin.started", "b.bin.started"]
