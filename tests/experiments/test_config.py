@@ -73,6 +73,8 @@ def test_robosuite_lite_follows_the_protocol_on_robosuite_s_lift():
         assert robosuite_task(objs) == "Lift" and len(objs) * trials_per_object(config["eval"], len(objs)) >= 100
     assert config["report"]["heldout_dart_episodes"] > 0  # the action error on placements no policy trained on
     assert config["collect"]["close"] == "depth" and config["collect"]["dart_steps"] == [1, 6]  # GA-DDPG's close
+    # Issue 17's default from the measurement: the best fully offline label rule on Lift (docs/runs/rs-d8-labels)
+    assert config["augment"]["label"] == "deadline"
     assert config["dagger"]["label_steps"] == [0, 40]
 
 
@@ -95,8 +97,8 @@ def test_overrides_are_parsed_and_checked():
                                     "collect.dart_steps=[1, 6]"])
     assert config["eval"]["episodes"] == 100 and config["dagger"] == {"rounds": 2, "episodes_per_round": 20}
     assert config["collect"]["dart_steps"] == [1, 6]
-    # The training recipe and the label rule: no bundled profile sets them, so only an override can (issue 16's
-    # seed-spread recipe, issue 17's label matrix); the runner passes them on to the jobs.
+    # The training recipe and the label rule: no bundled-benchmark profile sets them (robosuite-lite sets the label),
+    # so only an override can (issue 16's seed-spread recipe, issue 17's label matrix); the runner passes them on.
     config = load_profile("paper-lite", ["train.ema=0.999", "train.lr_schedule=cosine", "augment.label=deadline"])
     assert (config["train"]["ema"], config["train"]["lr_schedule"]) == (0.999, "cosine")
     assert config["augment"]["label"] == "deadline"
