@@ -142,11 +142,14 @@ _STOP_EVENT = None
 
 def exit_on_sigterm() -> None:
     """Turn SIGTERM (a cluster's pre-emption, ``kill``) into ``SystemExit(143)``, so ``finally`` blocks and the
-    cleanup of :func:`atomic_path` run as they do on Ctrl-C. A no-op outside the main thread, where Python
-    allows no signal handler."""
+    cleanup of :func:`atomic_path` run as they do on Ctrl-C. A SIGTERM after the first is ignored (SIGKILL still
+    ends the process: :func:`stop_children` sends it after its grace). A no-op outside the main thread, where
+    Python allows no signal handler."""
 
     def _exit(signum, frame):
         global _SIGTERM_RECEIVED
+        if _SIGTERM_RECEIVED:  # already unwinding: a second SystemExit could cut a pool worker's report of the first
+            return             # in half on its result pipe, and the pool would wait for the rest of it forever
         _SIGTERM_RECEIVED = True
         raise SystemExit(128 + signum)
 
@@ -196,21 +199,21 @@ def stop_children(grace: float = 5.0) -> None:
 
 
 @contextmanager
-def workers_stopped_on_sigterm(grace: float = 5.0, pool=None, stop_event=None) -> Iterator[None]:
+def workers_stopped_on_sigterm(grace: float = 5.0, stop_event=None) -> Iterator[None]:
     """Wrap a process pool's work so that a SIGTERM of the main process (:func:`exit_on_sigterm`) or Ctrl-C stops
     its workers at once instead of waiting for the jobs they run: a pre-empted node has seconds, a cold episode or
-    a field fit takes minutes, and a pool's shutdown waits for them, and for every job still queued. Finished units
-    are on disk already; the interrupted ones run again on the resume.
+    a field fit takes minutes, and a pool's shutdown waits for them. Finished units are on disk already; the
+    interrupted ones run again on the resume.
 
-    ``pool``: its queued jobs are cancelled. ``stop_event``: the Event its workers got from
-    :func:`init_pool_worker`, set so that a job already handed to a worker does not start
-    (:func:`call_unless_stopped`)."""
+    ``stop_event``: the Event the pool's workers got from :func:`init_pool_worker`. It is set, so the jobs still
+    queued, which the pool's shutdown hands out (to fresh workers under ``max_tasks_per_child``), end at once
+    without starting (:func:`call_unless_stopped`). The queued futures are not cancelled through
+    ``pool.shutdown(wait=False, cancel_futures=True)``: under ``max_tasks_per_child`` that call lets the pool's
+    manager thread die on ``len(None)`` when a worker exits (CPython 3.11), and a stop then hung."""
     try:
         yield
     except (SystemExit, KeyboardInterrupt):
         if stop_event is not None:
             stop_event.set()
-        if pool is not None:
-            pool.shutdown(wait=False, cancel_futures=True)
         stop_children(grace)
         raise

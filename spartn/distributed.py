@@ -178,7 +178,7 @@ def map_jobs(
         with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx,
                                  max_tasks_per_child=1 if fresh_process else None,
                                  initializer=init_pool_worker, initargs=(stop,)) as pool, \
-                workers_stopped_on_sigterm(pool=pool, stop_event=stop):
+                workers_stopped_on_sigterm(stop_event=stop):
             futures = {pool.submit(call_unless_stopped, fn, job): i for i, job in enumerate(jobs)}
             for fut in as_completed(futures):
                 results[futures[fut]] = fut.result()

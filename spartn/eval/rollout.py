@@ -359,8 +359,7 @@ def evaluate(policy, objects, trials: int, seed: int, out_dir, videos: int = 0, 
 
             with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_worker_init,
                                      initargs=(str(policy_spec), cfg.to_dict()),
-                                     max_tasks_per_child=RECYCLE_EPISODES) as pool, \
-                    workers_stopped_on_sigterm(pool=pool):  # SIGTERM: queued episodes are cancelled, not run
+                                     max_tasks_per_child=RECYCLE_EPISODES) as pool, workers_stopped_on_sigterm():
                 for i, r in zip(todo, pool.map(_run_trial, [jobs[i] for i in todo], chunksize=1), strict=True):
                     results[i] = _finish_trial(out_dir, jobs[i], r, trial_key(jobs[i]))
                     bar.update(task, advance=1)
