@@ -8,6 +8,8 @@ import subprocess
 import sys
 import textwrap
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -104,18 +106,24 @@ def _slow_write(path: str) -> None:
         time.sleep(300)
 
 
-def _start_two_writers(code: str, tmp_path: Path) -> subprocess.Popen:
-    """Run ``code`` (a pool of two workers on :func:`_slow_write`-like jobs) in its own session and return once both
-    workers are mid-write."""
+@contextmanager
+def _two_writers(code: str, tmp_path: Path) -> Iterator[subprocess.Popen]:
+    """Run ``code`` (a pool of two workers on :func:`_slow_write`-like jobs) in its own session, yield it once both
+    workers are mid-write, and SIGKILL whatever of its session is left at the end."""
     proc = subprocess.Popen([sys.executable, "-c", code], env={**os.environ, "PYTHONPATH": str(ROOT)},
                             start_new_session=True)
-    deadline = time.monotonic() + 120
-    while len(list(tmp_path.glob("*.tmp-*"))) < 2:
-        if time.monotonic() > deadline or proc.poll() is not None:
+    try:
+        deadline = time.monotonic() + 120
+        while len(list(tmp_path.glob("*.tmp-*"))) < 2:
+            assert time.monotonic() < deadline and proc.poll() is None, \
+                f"the two workers were not both mid-write (exit {proc.poll()})"
+            time.sleep(0.2)
+        yield proc
+    finally:
+        try:
             os.killpg(proc.pid, signal.SIGKILL)
-            raise AssertionError(f"the two workers were not both mid-write (exit {proc.poll()})")
-        time.sleep(0.2)
-    return proc
+        except ProcessLookupError:
+            pass
 
 
 def test_sigterm_stops_a_pools_workers_at_once_and_they_remove_their_temp_files(tmp_path):
@@ -129,8 +137,7 @@ def test_sigterm_stops_a_pools_workers_at_once_and_they_remove_their_temp_files(
         exit_on_sigterm()
         map_jobs(_slow_write, [{str(tmp_path / "a.bin")!r}, {str(tmp_path / "b.bin")!r}], workers=2, quiet=True)
     """)
-    proc = _start_two_writers(code, tmp_path)
-    try:
+    with _two_writers(code, tmp_path) as proc:
         t0 = time.monotonic()
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=60) == 128 + signal.SIGTERM
@@ -145,11 +152,6 @@ def test_sigterm_stops_a_pools_workers_at_once_and_they_remove_their_temp_files(
                 break
             time.sleep(0.1)
         assert left == []
-    finally:
-        try:
-            os.killpg(proc.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
 
 
 def _marked_slow_write(path: str) -> None:
@@ -172,17 +174,11 @@ def test_sigterm_to_the_group_starts_no_queued_job(tmp_path, fresh_process):
         exit_on_sigterm()
         map_jobs(_marked_slow_write, {names!r}, workers=2, quiet=True, fresh_process={fresh_process!r})
     """)
-    proc = _start_two_writers(code, tmp_path)
-    try:
+    with _two_writers(code, tmp_path) as proc:
         os.killpg(proc.pid, signal.SIGTERM)
         assert proc.wait(timeout=60) == 128 + signal.SIGTERM
         assert sorted(p.name for p in tmp_path.glob("*.started")) == ["a.bin.started", "b.bin.started"]
         assert [p for p in tmp_path.iterdir() if p.suffix != ".started"] == []  # no temp file, no target
-    finally:
-        try:
-            os.killpg(proc.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
 
 
 def test_call_unless_stopped_runs_nothing_after_sigterm():
