@@ -5,7 +5,10 @@ process's anonymous memory (its heap: what it cannot give back) should not grow 
 ``base_samples`` this writes a synthetic augmented file of m × ``base_samples`` random 96² views, then trains a
 few BC steps on it in a fresh process and reads that process's ``/proc/self/status``:
 
-- ``RssAnon``: the heap. Flat across multiples is the target.
+- ``RssAnon``: the heap. Flat across multiples is the target. ``after_train`` reads it after
+  :func:`release_free_heap`: what malloc keeps of memory already freed (training's transient tensors) varied by
+  ±25 MiB between identical runs, enough to fail a flatness check on noise; released, it is the same to 0.2 MiB
+  (``after_train_unreleased`` keeps the raw figure).
 - ``CacheRss``: pages of the mapped cache resident in this process so far: page cache, shared between processes
   and reclaimed by the kernel under pressure. It grows faster than the bytes read, because the kernel maps a
   whole large folio (up to ``read_ahead_kb``) around each faulting row.
@@ -48,6 +51,23 @@ def _status_mb() -> dict:
     return out
 
 
+def release_free_heap() -> bool:
+    """Hand memory that malloc holds but nothing uses back to the kernel (glibc's ``malloc_trim(0)``, after a
+    garbage collection), so ``RssAnon`` counts live allocations only. False where the C library has no
+    ``malloc_trim`` (musl, macOS): the figure then includes what malloc retains."""
+    import ctypes
+    import ctypes.util
+    import gc
+
+    gc.collect()
+    try:
+        trim = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim
+    except (OSError, AttributeError):
+        return False
+    trim(0)
+    return True
+
+
 def _demos(n_demos: int, steps: int, size: int, seed: int, augmented: bool):
     """Synthetic demos one at a time (the writer never holds the whole set). Augmented ones are named from
     ``demo_1000`` on, so none shares a name with D's validation demo (whose views training drops)."""
@@ -86,7 +106,10 @@ def _measure(data: str, aug: str, steps: int, out: str) -> dict:
     cfg = TrainConfig(data=data, aug=aug, steps=steps, batch=64, seed=0, out=out, quiet=True, log_every=steps,
                       eval_every=steps, ckpt_every=10**9, threads=1)
     train(cfg, data=loaded)
-    return {"after_load": after_load, "after_train": _status_mb(), "augmented_samples": len(loaded.augmented)}
+    unreleased = _status_mb()
+    released = release_free_heap()
+    return {"after_load": after_load, "after_train": _status_mb(), "after_train_unreleased": unreleased,
+            "heap_released": released, "augmented_samples": len(loaded.augmented)}
 
 
 def bench_memory(multiples=(1, 10), base_samples: int = 2000, image_size: int = 96, steps: int = 30,

@@ -177,7 +177,8 @@ def bench_memory_cmd(
     for row in r["rows"]:
         a, t = row["after_load"], row["after_train"]
         typer.echo(f"x{row['multiple']}: {row['augmented_samples']} augmented samples ({row['images_mb']:.0f} MiB "
-                   f"of images); after {r['train_steps']} steps heap (RssAnon) {t['RssAnon']:.0f} MiB, cache pages "
+                   f"of images); after {r['train_steps']} steps heap (RssAnon) {t['RssAnon']:.0f} MiB "
+                   f"({row['after_train_unreleased']['RssAnon']:.0f} before freed memory went back), cache pages "
                    f"{t['CacheRss']:.0f} MiB, peak RSS {t['VmHWM']:.0f} MiB; load {a['seconds']:.1f} s")
 
 

@@ -16,7 +16,9 @@ def test_heap_stays_flat_while_the_augmented_set_grows_tenfold():
     assert (small["augmented_samples"], large["augmented_samples"]) == (600, 6000)
     grown = large["images_mb"] - small["images_mb"]  # 149 MiB more images
     assert grown > 140
-    # held in RAM, the heap would grow by those 149 MiB; streamed, by what a few batches touch
+    # held in RAM, the heap would grow by those 149 MiB; streamed, by what a few batches touch. Read after malloc's
+    # free memory is released: unreleased, the same run's heap varied by ±25 MiB (a CI run failed on 55.6 MiB)
+    assert large["heap_released"] and small["heap_released"]
     assert large["after_train"]["RssAnon"] - small["after_train"]["RssAnon"] < 0.25 * grown
     # the images are read through the mapped cache (its pages are the page cache's: shared, reclaimable)
     assert large["after_load"]["CacheRss"] == 0 < large["after_train"]["CacheRss"]
