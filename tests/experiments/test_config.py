@@ -55,6 +55,11 @@ def test_paper_lite_follows_the_protocol():
         # the Diagnostics' action error on DART demos that neither `dart` nor any other policy trained on
         assert profile["report"]["heldout_dart_episodes"] > 0
     assert load_profile("quick")["collect"]["close"] == "env"
+    # Issue 17's default from the measurement: the best fully offline label rule on both benchmarks
+    # (docs/runs/pl40l-labels, docs/runs/rs-d8-labels); the paper's Eq. 6 stays one override away
+    for name in ("quick", "paper-lite", "paper-lite-imgaug", "paper"):
+        assert load_profile(name)["augment"]["label"] == "deadline"
+        assert load_profile(name, ["augment.label=paper"])["augment"]["label"] == "paper"
 
 
 def test_robosuite_lite_follows_the_protocol_on_robosuite_s_lift():
@@ -97,16 +102,16 @@ def test_overrides_are_parsed_and_checked():
                                     "collect.dart_steps=[1, 6]"])
     assert config["eval"]["episodes"] == 100 and config["dagger"] == {"rounds": 2, "episodes_per_round": 20}
     assert config["collect"]["dart_steps"] == [1, 6]
-    # The training recipe and the label rule: no bundled-benchmark profile sets them (robosuite-lite sets the label),
-    # so only an override can (issue 16's seed-spread recipe, issue 17's label matrix); the runner passes them on.
-    config = load_profile("paper-lite", ["train.ema=0.999", "train.lr_schedule=cosine", "augment.label=deadline"])
+    # The training recipe: no profile sets it, so only an override can (issue 16's seed-spread recipe); the label
+    # rule is overridden the same way (issue 17's matrix); the runner passes both on.
+    config = load_profile("paper-lite", ["train.ema=0.999", "train.lr_schedule=cosine", "augment.label=future"])
     assert (config["train"]["ema"], config["train"]["lr_schedule"]) == (0.999, "cosine")
-    assert config["augment"]["label"] == "deadline"
+    assert config["augment"]["label"] == "future"
     from spartn.experiments.runner import _augment_key, _recipe
 
     assert _recipe(config["train"]) == {"ema": 0.999, "lr_schedule": "cosine", "time_input": True, "horizon": 20,
                                         "grad_clip": 1.0, "keep": "last-stable"}  # TrainConfig's, always passed
-    assert _augment_key(config["augment"], "nerf")["label"] == "deadline"
+    assert _augment_key(config["augment"], "nerf")["label"] == "future"
     config = load_profile("quick", ["train.grad_clip=0", "train.keep=last"])  # the recipe before 2026-12-18
     assert _recipe(config["train"]) == {"grad_clip": 0.0, "keep": "last"}
     with pytest.raises(ValueError, match="unknown profile"):
